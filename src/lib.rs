@@ -1,0 +1,28 @@
+//! unblock: turn rough BVH blocking into detailed animation with a small CPU diffusion model.
+//!
+//! Module map (one concept each):
+//! - [`bvh`]: BVH text in and out (parse via `bvh_anim`, own writer), input validation.
+//! - [`kinematics`]: Euler / matrix / quaternion / 6D rotations, forward kinematics.
+//! - [`skeleton`]: the canonical 19-joint body and the rig-name mapping tables.
+//! - [`retarget`]: any supported rig <-> canonical body through world space.
+//! - [`features`]: per-frame motion features, normalisation, resampling.
+//! - [`blocking`]: key-frame and posed-joint extraction from blocking files.
+//! - [`sidecar`]: the optional `shot.toml` beside a blocking file.
+//! - [`dataset`]: mocap folders -> cached training windows, splits, batches.
+//! - [`model`]: the denoiser network (candle).
+//! - [`diffusion`]: noise schedule and sampler steps.
+//! - [`train`]: the training loop, checkpoints and resume.
+//! - [`render`]: joint-position strip PNGs.
+
+pub mod blocking;
+pub mod bvh;
+pub mod dataset;
+pub mod diffusion;
+pub mod features;
+pub mod kinematics;
+pub mod model;
+pub mod render;
+pub mod retarget;
+pub mod sidecar;
+pub mod skeleton;
+pub mod train;

@@ -1,0 +1,569 @@
+//! The denoiser network: a small pre-LN transformer over the frames of one window that
+//! predicts the clean motion x0 from a noised window x_t, the diffusion timestep and an
+//! optional condition (MDM style x0-prediction).
+//!
+//! One network serves as both the conditioned model R and the unconditioned model U:
+//! where `cond_keep` is 0 the condition is replaced by a learned "null condition" tensor,
+//! which is what classifier-free guidance and condition dropout need.
+//!
+//! Owns: [`ModelConfig`], [`Denoiser`] (construction, forward, deterministic init,
+//! save/load of `model.safetensors` + `config.json`) and the analytic FLOP count.
+//!
+//! candle 0.11 traps this module avoids on purpose: the fused `LayerNorm` and
+//! `softmax_last_dim` kernels have no backward pass (training silently stalls), so layer
+//! norm goes through `ops::layer_norm_slow` and softmax through `ops::softmax`.
+
+use std::collections::HashMap;
+use std::path::Path;
+
+use anyhow::{bail, Context};
+use candle_core::{DType, Device, Module, Tensor, D};
+use candle_nn::{Init, Linear, VarBuilder, VarMap};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+use crate::diffusion::ScheduleConfig;
+
+/// File names inside a model directory.
+pub const MODEL_FILE: &str = "model.safetensors";
+pub const CONFIG_FILE: &str = "config.json";
+
+/// Non-linearity inside the feed-forward blocks.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Activation {
+    Relu,
+    /// tanh-approximated GELU (slowest here: the tanh dominates the FF block on CPU).
+    Gelu,
+    GeluErf,
+    Silu,
+}
+
+impl Activation {
+    fn apply(self, x: &Tensor) -> candle_core::Result<Tensor> {
+        match self {
+            Activation::Relu => x.relu(),
+            Activation::Gelu => x.gelu(),
+            Activation::GeluErf => x.gelu_erf(),
+            Activation::Silu => x.silu(),
+        }
+    }
+}
+
+/// Shape of the denoiser. Serialised into `config.json` beside the weights.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ModelConfig {
+    /// Features per frame (D).
+    pub feature_dim: usize,
+    /// Frames per window (F); forward accepts any frame count up to this.
+    pub window_len: usize,
+    pub d_model: usize,
+    pub layers: usize,
+    pub heads: usize,
+    /// Hidden width of the feed-forward blocks.
+    pub d_ff: usize,
+    pub activation: Activation,
+}
+
+impl ModelConfig {
+    /// The shipped CPU model: d=128, 4 layers, 4 heads, ff 256 (about 0.6M parameters).
+    pub fn default_cpu(feature_dim: usize, window_len: usize) -> Self {
+        ModelConfig {
+            feature_dim,
+            window_len,
+            d_model: 128,
+            layers: 4,
+            heads: 4,
+            d_ff: 256,
+            activation: Activation::Relu,
+        }
+    }
+
+    /// A very small model for tests (d=32, 1 layer).
+    pub fn tiny(feature_dim: usize, window_len: usize) -> Self {
+        ModelConfig {
+            feature_dim,
+            window_len,
+            d_model: 32,
+            layers: 1,
+            heads: 2,
+            d_ff: 64,
+            activation: Activation::Relu,
+        }
+    }
+
+    pub fn validate(&self) -> anyhow::Result<()> {
+        if self.feature_dim == 0 || self.window_len == 0 || self.layers == 0 || self.d_ff == 0 {
+            bail!("model config has a zero size: {self:?}");
+        }
+        if self.heads == 0 || self.d_model % self.heads != 0 {
+            bail!("d_model {} must be a multiple of heads {}", self.d_model, self.heads);
+        }
+        if self.d_model % 2 != 0 {
+            bail!("d_model {} must be even (sinusoidal time embedding)", self.d_model);
+        }
+        Ok(())
+    }
+}
+
+/// What `config.json` holds: the network shape plus what a sampler needs to use it.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SavedModelConfig {
+    pub model: ModelConfig,
+    /// Per-feature mean the training data was normalised with (empty if unknown).
+    pub norm_mean: Vec<f32>,
+    /// Per-feature std the training data was normalised with (empty if unknown).
+    pub norm_std: Vec<f32>,
+    pub schedule: ScheduleConfig,
+}
+
+/// Data that travels with the weights but is not part of the network.
+#[derive(Clone, Debug, PartialEq, Default)]
+pub struct ModelMeta {
+    pub norm_mean: Vec<f32>,
+    pub norm_std: Vec<f32>,
+    pub schedule: ScheduleConfig,
+}
+
+/// Pre-LN layer norm with learned gain and shift, on the slow (differentiable) path.
+struct Norm {
+    gain: Tensor,
+    shift: Tensor,
+}
+
+impl Norm {
+    fn new(vb: &mut ParamRecorder, name: &str, dim: usize) -> candle_core::Result<Self> {
+        Ok(Norm {
+            gain: vb.get(&format!("{name}.gain"), dim, Init::Const(1.0))?,
+            shift: vb.get(&format!("{name}.shift"), dim, Init::Const(0.0))?,
+        })
+    }
+
+    fn forward(&self, x: &Tensor) -> candle_core::Result<Tensor> {
+        candle_nn::ops::layer_norm_slow(x, &self.gain, &self.shift, 1e-5)
+    }
+}
+
+struct EncoderLayer {
+    norm1: Norm,
+    /// Fused q, k, v projection: one matmul instead of three (matters at batch 1).
+    qkv: Linear,
+    out: Linear,
+    norm2: Norm,
+    ff1: Linear,
+    ff2: Linear,
+    heads: usize,
+    activation: Activation,
+}
+
+impl EncoderLayer {
+    fn new(vb: &mut ParamRecorder, name: &str, cfg: &ModelConfig) -> candle_core::Result<Self> {
+        let d = cfg.d_model;
+        Ok(EncoderLayer {
+            norm1: Norm::new(vb, &format!("{name}.norm1"), d)?,
+            qkv: vb.linear(&format!("{name}.qkv"), d, 3 * d)?,
+            out: vb.linear(&format!("{name}.out"), d, d)?,
+            norm2: Norm::new(vb, &format!("{name}.norm2"), d)?,
+            ff1: vb.linear(&format!("{name}.ff1"), d, cfg.d_ff)?,
+            ff2: vb.linear(&format!("{name}.ff2"), cfg.d_ff, d)?,
+            heads: cfg.heads,
+            activation: cfg.activation,
+        })
+    }
+
+    /// `key_bias`: optional [B,1,1,F] additive bias (-1e9 on padded frames).
+    fn forward(&self, x: &Tensor, key_bias: Option<&Tensor>) -> candle_core::Result<Tensor> {
+        let (b, f, d) = x.dims3()?;
+        let dh = d / self.heads;
+        let h = self.norm1.forward(x)?;
+        // [B,F,3d] -> [3,B,H,F,dh]
+        let qkv = self
+            .qkv
+            .forward(&h)?
+            .reshape((b, f, 3, self.heads, dh))?
+            .permute((2, 0, 3, 1, 4))?;
+        let q = qkv.get(0)?.contiguous()?;
+        let k = qkv.get(1)?.contiguous()?;
+        let v = qkv.get(2)?.contiguous()?;
+        let scale = 1.0 / (dh as f64).sqrt();
+        let mut scores = (q.matmul(&k.t()?)? * scale)?;
+        if let Some(bias) = key_bias {
+            scores = scores.broadcast_add(bias)?;
+        }
+        let attn = candle_nn::ops::softmax(&scores, D::Minus1)?;
+        let ctx = attn
+            .matmul(&v)?
+            .transpose(1, 2)?
+            .contiguous()?
+            .reshape((b, f, d))?;
+        let x = (x + self.out.forward(&ctx)?)?;
+        let h = self.norm2.forward(&x)?;
+        let h = self.ff2.forward(&self.activation.apply(&self.ff1.forward(&h)?)?)?;
+        x + h
+    }
+}
+
+/// Collects every parameter with its full name while the network is built, so a
+/// `Denoiser` can save itself no matter which `VarBuilder` backed it.
+struct ParamRecorder<'a> {
+    vb: VarBuilder<'a>,
+    params: Vec<(String, Tensor)>,
+}
+
+impl ParamRecorder<'_> {
+    fn get<S: Into<candle_core::Shape>>(
+        &mut self,
+        name: &str,
+        shape: S,
+        init: Init,
+    ) -> candle_core::Result<Tensor> {
+        let t = self.vb.get_with_hints(shape, name, init)?;
+        let full = if self.vb.prefix().is_empty() {
+            name.to_string()
+        } else {
+            format!("{}.{name}", self.vb.prefix())
+        };
+        self.params.push((full, t.clone()));
+        Ok(t)
+    }
+
+    /// Linear layer; the weight init here only matters when no seeded init follows
+    /// (see [`Denoiser::fresh`]), biases start at zero.
+    fn linear(&mut self, name: &str, inp: usize, out: usize) -> candle_core::Result<Linear> {
+        let bound = 1.0 / (inp as f64).sqrt();
+        let w = self.get(
+            &format!("{name}.weight"),
+            (out, inp),
+            Init::Uniform { lo: -bound, up: bound },
+        )?;
+        let b = self.get(&format!("{name}.bias"), out, Init::Const(0.0))?;
+        Ok(Linear::new(w, Some(b)))
+    }
+}
+
+/// The x0-predicting denoiser.
+pub struct Denoiser {
+    cfg: ModelConfig,
+    /// Learned condition used where `cond_keep` = 0, shape [F, D].
+    null_cond: Tensor,
+    input: Linear,
+    /// Learned positional embedding [F, d_model], initialised to the sinusoidal table.
+    pos: Tensor,
+    time1: Linear,
+    time2: Linear,
+    layers: Vec<EncoderLayer>,
+    final_norm: Norm,
+    output: Linear,
+    params: Vec<(String, Tensor)>,
+    single_thread_tokens: usize,
+    /// Normalisation and schedule settings saved beside the weights.
+    pub meta: ModelMeta,
+}
+
+impl Denoiser {
+    /// Builds the network from `vb` (a `VarMap` for training, safetensors for inference).
+    pub fn new(vb: VarBuilder, cfg: &ModelConfig) -> anyhow::Result<Self> {
+        cfg.validate()?;
+        let mut rec = ParamRecorder { vb, params: Vec::new() };
+        let (d, fd, f) = (cfg.d_model, cfg.feature_dim, cfg.window_len);
+        let null_cond = rec.get("null_cond", (f, fd), Init::Randn { mean: 0.0, stdev: 0.02 })?;
+        let input = rec.linear("input", 2 * fd, d)?;
+        // Starts as the sinusoid table in `fresh` (VarBuilder hints cannot express it).
+        let pos = rec.get("pos", (f, d), Init::Const(0.0))?;
+        let time1 = rec.linear("time1", d, d)?;
+        let time2 = rec.linear("time2", d, d)?;
+        let layers = (0..cfg.layers)
+            .map(|i| EncoderLayer::new(&mut rec, &format!("layers.{i}"), cfg))
+            .collect::<candle_core::Result<Vec<_>>>()?;
+        let final_norm = Norm::new(&mut rec, "final_norm", d)?;
+        let output = rec.linear("output", d, fd)?;
+        Ok(Denoiser {
+            cfg: cfg.clone(),
+            null_cond,
+            input,
+            pos,
+            time1,
+            time2,
+            layers,
+            final_norm,
+            output,
+            params: rec.params,
+            single_thread_tokens: DEFAULT_SINGLE_THREAD_TOKENS,
+            meta: ModelMeta::default(),
+        })
+    }
+
+    /// A freshly initialised, trainable model whose weights are a pure function of `seed`
+    /// (candle's CPU rng cannot be seeded, so every random var is re-drawn here).
+    pub fn fresh(cfg: &ModelConfig, seed: u64) -> anyhow::Result<(Self, VarMap)> {
+        let varmap = VarMap::new();
+        let vb = VarBuilder::from_varmap(&varmap, DType::F32, &Device::Cpu);
+        let model = Denoiser::new(vb, cfg)?;
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        // Sorted order so the draw sequence does not depend on HashMap iteration.
+        let mut params = model.params.clone();
+        params.sort_by(|a, b| a.0.cmp(&b.0));
+        for (name, t) in &params {
+            let dims = t.dims().to_vec();
+            let n: usize = dims.iter().product();
+            let values: Option<Vec<f32>> = if name.ends_with(".weight") && dims.len() == 2 {
+                let bound = 1.0 / (dims[1] as f32).sqrt();
+                Some((0..n).map(|_| rng.gen_range(-bound..bound)).collect())
+            } else if name == "pos" {
+                Some(sinusoid_table(dims[0], dims[1]))
+            } else if name == "null_cond" {
+                Some(crate::diffusion::randn_vec(&mut rng, n).iter().map(|v| v * 0.02).collect())
+            } else {
+                None // constants (norm gain/shift, biases) are already fixed
+            };
+            if let Some(v) = values {
+                set_param(t, &Tensor::from_vec(v, dims, &Device::Cpu)?)?;
+            }
+        }
+        Ok((model, varmap))
+    }
+
+    pub fn config(&self) -> &ModelConfig {
+        &self.cfg
+    }
+
+    /// Every parameter with its full name (the names used in `model.safetensors`).
+    pub fn named_params(&self) -> &[(String, Tensor)] {
+        &self.params
+    }
+
+    pub fn num_params(&self) -> usize {
+        self.params.iter().map(|(_, t)| t.elem_count()).sum()
+    }
+
+    /// Analytic matmul FLOPs (2 per multiply-add) of one forward pass over full windows.
+    /// Element-wise ops, norms and softmax are left out: they are a few percent here.
+    pub fn flops_per_forward(&self, batch: usize) -> u64 {
+        flops_per_forward(&self.cfg, batch)
+    }
+
+    /// Predicts x0 for every frame; all frames are treated as real.
+    ///
+    /// * `x_t`: [B,F,D] noised motion, `t`: [B] timesteps (u32 or f32, 0..T-1),
+    /// * `cond`: [B,F,D] condition or `None` (= null condition everywhere),
+    /// * `cond_keep`: [B] f32, 1 = use `cond`, 0 = use the learned null condition.
+    pub fn forward(
+        &self,
+        x_t: &Tensor,
+        t: &Tensor,
+        cond: Option<&Tensor>,
+        cond_keep: &Tensor,
+    ) -> candle_core::Result<Tensor> {
+        self.forward_masked(x_t, t, cond, cond_keep, None)
+    }
+
+    /// As [`Denoiser::forward`], with an optional [B,F] frame mask (1 real, 0 padding):
+    /// padded frames are hidden from attention so they cannot leak into real frames.
+    pub fn forward_masked(
+        &self,
+        x_t: &Tensor,
+        t: &Tensor,
+        cond: Option<&Tensor>,
+        cond_keep: &Tensor,
+        mask: Option<&Tensor>,
+    ) -> candle_core::Result<Tensor> {
+        let (b, f, _) = x_t.dims3()?;
+        if b * f <= self.single_thread_tokens {
+            small_pool().install(|| self.forward_inner(x_t, t, cond, cond_keep, mask))
+        } else {
+            self.forward_inner(x_t, t, cond, cond_keep, mask)
+        }
+    }
+
+    /// Forwards over at most this many tokens (batch x frames) run on a private
+    /// one-thread pool: at this size gemm's 2-way rayon split costs more than it saves
+    /// (batch-1 forward measured 8.4 ms on 2 threads vs 1.9 ms on one). Set 0 to disable.
+    pub fn set_single_thread_tokens(&mut self, tokens: usize) {
+        self.single_thread_tokens = tokens;
+    }
+
+    fn forward_inner(
+        &self,
+        x_t: &Tensor,
+        t: &Tensor,
+        cond: Option<&Tensor>,
+        cond_keep: &Tensor,
+        mask: Option<&Tensor>,
+    ) -> candle_core::Result<Tensor> {
+        let (b, f, fd) = x_t.dims3()?;
+        if fd != self.cfg.feature_dim || f > self.cfg.window_len {
+            candle_core::bail!(
+                "x_t is [{b},{f},{fd}], model expects [B,<={},{}]",
+                self.cfg.window_len,
+                self.cfg.feature_dim
+            );
+        }
+        let null = self.null_cond.narrow(0, 0, f)?.unsqueeze(0)?;
+        let cond = match cond {
+            None => null.broadcast_as((b, f, fd))?,
+            Some(c) => {
+                // keep*cond + (1-keep)*null, per sample.
+                let keep = cond_keep.to_dtype(DType::F32)?.reshape((b, 1, 1))?;
+                let drop = (1.0 - &keep)?;
+                (c.broadcast_mul(&keep)? + null.broadcast_mul(&drop)?)?
+            }
+        };
+        let inp = Tensor::cat(&[x_t, &cond], 2)?;
+        let temb = self.time_embedding(t, b)?; // [B,1,d]
+        let pos = self.pos.narrow(0, 0, f)?.unsqueeze(0)?;
+        // Timestep is added to every token rather than given as an extra token: same
+        // effect for this size, and avoids a concat/narrow pair and a 61st attention row.
+        let mut h = self.input.forward(&inp)?.broadcast_add(&pos)?.broadcast_add(&temb)?;
+        let key_bias = match mask {
+            None => None,
+            Some(m) => Some(((m.to_dtype(DType::F32)? - 1.0)? * 1e9)?.reshape((b, 1, 1, f))?),
+        };
+        for layer in &self.layers {
+            h = layer.forward(&h, key_bias.as_ref())?;
+        }
+        self.output.forward(&self.final_norm.forward(&h)?)
+    }
+
+    /// Sinusoidal embedding of the timestep, then a 2-layer MLP: [B] -> [B,1,d].
+    fn time_embedding(&self, t: &Tensor, b: usize) -> candle_core::Result<Tensor> {
+        let d = self.cfg.d_model;
+        let ts = t.to_dtype(DType::F32)?.flatten_all()?.to_vec1::<f32>()?;
+        if ts.len() != b {
+            candle_core::bail!("t has {} entries for a batch of {b}", ts.len());
+        }
+        let half = d / 2;
+        let mut emb = Vec::with_capacity(b * d);
+        for &tv in &ts {
+            for i in 0..half {
+                let freq = (-(10000f32.ln()) * i as f32 / half as f32).exp();
+                emb.push((tv * freq).sin());
+            }
+            for i in 0..half {
+                let freq = (-(10000f32.ln()) * i as f32 / half as f32).exp();
+                emb.push((tv * freq).cos());
+            }
+        }
+        let emb = Tensor::from_vec(emb, (b, d), &Device::Cpu)?;
+        let h = self.time1.forward(&emb)?.silu()?;
+        self.time2.forward(&h)?.unsqueeze(1)
+    }
+
+    /// Writes `dir/model.safetensors` and `dir/config.json` (each atomically).
+    pub fn save(&self, dir: &Path) -> anyhow::Result<()> {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+        let map: HashMap<String, Tensor> = self.params.iter().cloned().collect();
+        write_atomic(&dir.join(MODEL_FILE), |tmp| {
+            candle_core::safetensors::save(&map, tmp)?;
+            Ok(())
+        })?;
+        let saved = SavedModelConfig {
+            model: self.cfg.clone(),
+            norm_mean: self.meta.norm_mean.clone(),
+            norm_std: self.meta.norm_std.clone(),
+            schedule: self.meta.schedule.clone(),
+        };
+        let json = serde_json::to_string_pretty(&saved)?;
+        write_atomic(&dir.join(CONFIG_FILE), |tmp| Ok(std::fs::write(tmp, &json)?))?;
+        Ok(())
+    }
+
+    /// Reads a model written by [`Denoiser::save`] (or by a training checkpoint).
+    pub fn load(dir: &Path) -> anyhow::Result<Self> {
+        let saved = read_saved_config(dir)?;
+        let path = dir.join(MODEL_FILE);
+        let data = std::fs::read(&path).with_context(|| format!("reading {}", path.display()))?;
+        let vb = VarBuilder::from_buffered_safetensors(data, DType::F32, &Device::Cpu)?;
+        let mut model =
+            Denoiser::new(vb, &saved.model).with_context(|| format!("loading {}", path.display()))?;
+        model.meta = ModelMeta {
+            norm_mean: saved.norm_mean,
+            norm_std: saved.norm_std,
+            schedule: saved.schedule,
+        };
+        Ok(model)
+    }
+}
+
+/// Default for [`Denoiser::set_single_thread_tokens`].
+pub const DEFAULT_SINGLE_THREAD_TOKENS: usize = 240;
+
+/// A one-thread rayon pool: gemm parallelises through whatever pool it runs in, so
+/// installing a forward here makes its matmuls serial without touching global state.
+fn small_pool() -> &'static rayon::ThreadPool {
+    static POOL: std::sync::OnceLock<rayon::ThreadPool> = std::sync::OnceLock::new();
+    POOL.get_or_init(|| {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(1)
+            .thread_name(|_| "unblock-small-forward".into())
+            .build()
+            .expect("building a one-thread pool")
+    })
+}
+
+/// Reads `dir/config.json`.
+pub fn read_saved_config(dir: &Path) -> anyhow::Result<SavedModelConfig> {
+    let path = dir.join(CONFIG_FILE);
+    let text =
+        std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?;
+    serde_json::from_str(&text).with_context(|| format!("parsing {}", path.display()))
+}
+
+/// Analytic matmul FLOPs of one forward pass of `cfg` over `batch` full windows.
+pub fn flops_per_forward(cfg: &ModelConfig, batch: usize) -> u64 {
+    let (b, f, d, fd, ff) = (
+        batch as u64,
+        cfg.window_len as u64,
+        cfg.d_model as u64,
+        cfg.feature_dim as u64,
+        cfg.d_ff as u64,
+    );
+    let tokens = b * f;
+    let input = 2 * tokens * (2 * fd) * d;
+    let time = 2 * b * d * d * 2;
+    let per_layer = 2 * tokens * d * (3 * d) // qkv
+        + 2 * b * f * f * d // scores, all heads
+        + 2 * b * f * f * d // attn @ v
+        + 2 * tokens * d * d // out projection
+        + 2 * tokens * d * ff * 2; // ff1 + ff2
+    let output = 2 * tokens * d * fd;
+    input + time + cfg.layers as u64 * per_layer + output
+}
+
+/// The classic transformer sinusoid table, [rows, dim] row-major.
+fn sinusoid_table(rows: usize, dim: usize) -> Vec<f32> {
+    let mut out = Vec::with_capacity(rows * dim);
+    for p in 0..rows {
+        for i in 0..dim {
+            let freq = (-(10000f32.ln()) * (2 * (i / 2)) as f32 / dim as f32).exp();
+            let a = p as f32 * freq;
+            out.push(if i % 2 == 0 { a.sin() } else { a.cos() });
+        }
+    }
+    out
+}
+
+/// Overwrites a parameter tensor in place; works because a `VarMap` hands out tensors
+/// that share storage with their `Var`.
+fn set_param(t: &Tensor, value: &Tensor) -> candle_core::Result<()> {
+    if !t.is_variable() {
+        // Var::from_tensor would silently copy a non-variable and the write would be lost.
+        candle_core::bail!("parameter is not a variable");
+    }
+    let var = candle_core::Var::from_tensor(t)?;
+    var.set(value)
+}
+
+/// Writes `path` by writing a temp file in the same directory and renaming it over,
+/// so a kill mid-write never leaves a truncated file behind.
+pub fn write_atomic(
+    path: &Path,
+    write: impl FnOnce(&Path) -> anyhow::Result<()>,
+) -> anyhow::Result<()> {
+    let dir = path.parent().unwrap_or_else(|| Path::new("."));
+    let name = path.file_name().context("path has no file name")?.to_string_lossy();
+    let tmp = dir.join(format!(".{name}.tmp{}", std::process::id()));
+    write(&tmp).with_context(|| format!("writing {}", tmp.display()))?;
+    std::fs::rename(&tmp, path).with_context(|| format!("renaming onto {}", path.display()))?;
+    Ok(())
+}

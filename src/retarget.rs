@@ -1,0 +1,384 @@
+//! Any supported rig <-> the canonical body, through world space.
+//!
+//! For a source rig we measure, in its bind pose (a T-pose, A-pose or any pose with the legs
+//! down): the world rotation `B_s` of every joint, the axis change `W` from the file's world to
+//! the canonical one (Y up, facing +Z, left +X; Blender's Z up becomes Y up), the alignment `A_c`
+//! that turns each canonical bone onto the source bone's bind direction, and the leg-length ratio
+//! `k`. Then, per frame, the canonical world rotation of joint c (played by source joint s) is
+//! `G_c = W · (G_s · B_sᵀ) · Wᵀ · A_c`, and the root moves `k · W · p_hip`. The way back inverts
+//! this on the user's own skeleton, carrying every joint the model does not have from the input.
+
+use std::path::Path;
+
+use anyhow::{bail, Result};
+
+use crate::bvh::Bvh;
+use crate::kinematics::{
+    bvh_local_pose, cross, dot, forward_kinematics, mat_mul, mat_vec, normalize, norm, rotation_between, set_bvh_local_pose,
+    sub, transpose, Mat3, Vec3, IDENTITY,
+};
+use crate::skeleton::{self, JointMap, CANONICAL, NUM_JOINTS};
+
+/// Which pose of the source rig is its bind (rest) pose.
+#[derive(Clone, Debug)]
+pub enum BindPose {
+    /// Zero rotation if its legs point down, else frame 0 if that looks like a rest pose.
+    Auto,
+    /// All rotation channels zero.
+    Zero,
+    /// A frame of the file itself.
+    Frame(usize),
+    /// A frame of another file with the same hierarchy (e.g. the T-pose frame some takes of a set start with).
+    External { bvh: Box<Bvh>, frame: usize },
+}
+
+/// Overrides for what is otherwise detected from the file.
+#[derive(Clone, Debug, Default)]
+pub struct RigOverrides {
+    /// User joint name -> canonical joint name.
+    pub map: std::collections::BTreeMap<String, String>,
+    /// "y" or "z" (the file's up axis).
+    pub up: Option<String>,
+    /// Centimetres per file unit (reported; root motion is scaled by leg length either way).
+    pub cm_per_unit: Option<f64>,
+}
+
+/// Motion on the canonical body at some frame rate.
+#[derive(Clone, Debug, PartialEq)]
+pub struct CanonicalMotion {
+    pub fps: f64,
+    /// Local rotation of every canonical joint, per frame (hip: world rotation).
+    pub rot: Vec<[Mat3; NUM_JOINTS]>,
+    /// Hip position in canonical world space, centimetres, per frame.
+    pub root: Vec<Vec3>,
+}
+
+impl CanonicalMotion {
+    pub fn len(&self) -> usize {
+        self.rot.len()
+    }
+    pub fn is_empty(&self) -> bool {
+        self.rot.is_empty()
+    }
+    /// World rotations and positions (centimetres) of the canonical joints at a frame.
+    pub fn world(&self, f: usize) -> ([Mat3; NUM_JOINTS], [Vec3; NUM_JOINTS]) {
+        let parents = skeleton::parents();
+        let trans: Vec<Vec3> = CANONICAL.iter().enumerate().map(|(i, c)| if i == 0 { self.root[f] } else { c.offset }).collect();
+        let (r, p) = forward_kinematics(&parents, &self.rot[f], &trans);
+        (r.try_into().unwrap(), p.try_into().unwrap())
+    }
+    /// World positions of the joints plus the End Sites (head, hands, feet), centimetres.
+    pub fn world_points(&self, f: usize) -> Vec<Vec3> {
+        let (r, p) = self.world(f);
+        let mut pts = p.to_vec();
+        for (i, c) in CANONICAL.iter().enumerate() {
+            if let Some(e) = c.end_site {
+                pts.push(crate::kinematics::add(p[i], mat_vec(&r[i], e)));
+            }
+        }
+        pts
+    }
+}
+
+/// Everything needed to map one rig to the canonical body and back.
+#[derive(Clone, Debug)]
+pub struct RigMapping {
+    pub map: JointMap,
+    /// World rotation of every source joint in the bind pose.
+    bind_world: Vec<Mat3>,
+    /// Local rotation of every source joint in the bind pose.
+    pub bind_local: Vec<Mat3>,
+    /// File world -> canonical world.
+    pub world_to_canonical: Mat3,
+    align: [Mat3; NUM_JOINTS],
+    /// Canonical centimetres per source unit along the legs.
+    pub leg_scale: f64,
+    /// Detected (or overridden) centimetres per file unit, from leg length.
+    pub cm_per_unit: f64,
+    pub up_axis: char,
+    pub bind_description: String,
+}
+
+fn bone_dir_canonical(c: usize) -> Option<Vec3> {
+    match skeleton::bone_child(c) {
+        Some(ch) => Some(CANONICAL[ch].offset),
+        None => CANONICAL[c].end_site.filter(|_| CANONICAL[c].name.ends_with("Foot")),
+    }
+}
+
+/// Human leg (hip joint to ankle) is ~82 cm on the canonical body.
+fn canonical_leg_length() -> f64 {
+    let s = skeleton::index_of("lShin").unwrap();
+    let f = skeleton::index_of("lFoot").unwrap();
+    norm(CANONICAL[s].offset) + norm(CANONICAL[f].offset)
+}
+
+struct PoseWorld {
+    rot: Vec<Mat3>,
+    pos: Vec<Vec3>,
+}
+
+fn pose_world(bvh: &Bvh, local: (Vec<Mat3>, Vec<Vec3>)) -> PoseWorld {
+    let parents: Vec<Option<usize>> = bvh.joints.iter().map(|j| j.parent).collect();
+    let (rot, pos) = forward_kinematics(&parents, &local.0, &local.1);
+    PoseWorld { rot, pos }
+}
+
+fn zero_pose(bvh: &Bvh) -> (Vec<Mat3>, Vec<Vec3>) {
+    let trans = bvh.joints.iter().map(|j| j.offset).collect();
+    (vec![IDENTITY; bvh.joints.len()], trans)
+}
+
+fn src(map: &JointMap, name: &str) -> usize {
+    map.source[skeleton::index_of(name).unwrap()].expect("required joint mapped")
+}
+
+/// Legs point down relative to the spine (true for T-, A- and standing poses).
+fn legs_down(map: &JointMap, w: &PoseWorld) -> bool {
+    let up = normalize(sub(w.pos[src(map, "neck")], w.pos[src(map, "hip")]));
+    ["l", "r"].iter().all(|s| {
+        let leg = normalize(sub(w.pos[src(map, &format!("{s}Foot"))], w.pos[src(map, &format!("{s}Thigh"))]));
+        dot(leg, up) < -0.7
+    })
+}
+
+/// Nearest signed coordinate axis.
+fn snap_axis(v: Vec3, exclude: Option<usize>) -> (usize, Vec3) {
+    let mut best = 0;
+    for a in 0..3 {
+        if Some(a) == exclude {
+            continue;
+        }
+        if Some(best) == exclude || v[a].abs() > v[best].abs() {
+            best = a;
+        }
+    }
+    let mut out = [0.0; 3];
+    out[best] = v[best].signum();
+    (best, out)
+}
+
+impl RigMapping {
+    /// Measures a rig from a file. `file` names it in errors.
+    pub fn new(bvh: &Bvh, bind: &BindPose, overrides: &RigOverrides, file: &Path) -> Result<RigMapping> {
+        let names = bvh.joint_names();
+        let map = skeleton::map_joints(&names, &overrides.map, &file.display().to_string())?;
+        let (bind_bvh, bind_local, bind_description) = match bind {
+            BindPose::Zero => (bvh, zero_pose(bvh), "zero rotation".to_string()),
+            BindPose::Frame(f) => {
+                if *f >= bvh.num_frames() {
+                    bail!("{}: bind frame {f} is past the last frame ({})", file.display(), bvh.num_frames() - 1);
+                }
+                (bvh, bvh_local_pose(bvh, *f), format!("frame {f}"))
+            }
+            BindPose::External { bvh: other, frame } => {
+                if other.joint_names() != names {
+                    bail!("{}: the bind-pose file has a different hierarchy", file.display());
+                }
+                (other.as_ref(), bvh_local_pose(other, *frame), format!("frame {frame} of a reference take"))
+            }
+            BindPose::Auto => {
+                let zero = zero_pose(bvh);
+                if legs_down(&map, &pose_world(bvh, zero.clone())) {
+                    (bvh, zero, "zero rotation".to_string())
+                } else if legs_down(&map, &pose_world(bvh, bvh_local_pose(bvh, 0))) {
+                    (bvh, bvh_local_pose(bvh, 0), "frame 0 (zero rotation is not a rest pose)".to_string())
+                } else {
+                    bail!(
+                        "{}: neither the zero-rotation pose nor frame 0 has the legs below the hips; set [rig] bind_frame in the sidecar to a T-pose frame",
+                        file.display()
+                    );
+                }
+            }
+        };
+        let bind_local_rot = bind_local.0.clone();
+        let bw = pose_world(bind_bvh, bind_local);
+        if !legs_down(&map, &bw) {
+            bail!("{}: in the bind pose ({bind_description}) the legs do not point down; choose another [rig] bind_frame", file.display());
+        }
+        // World axes: up from the spine, left from the hips and shoulders.
+        let up_vec = sub(bw.pos[src(&map, "neck")], bw.pos[src(&map, "hip")]);
+        let (up_axis_idx, up) = match overrides.up.as_deref() {
+            Some("y") | Some("Y") => (1, [0.0, 1.0, 0.0]),
+            Some("z") | Some("Z") => (2, [0.0, 0.0, 1.0]),
+            Some(other) => bail!("{}: [rig] up must be \"y\" or \"z\", not {other:?}", file.display()),
+            None => snap_axis(up_vec, None),
+        };
+        let left_vec = crate::kinematics::add(
+            sub(bw.pos[src(&map, "lThigh")], bw.pos[src(&map, "rThigh")]),
+            sub(bw.pos[src(&map, "lShldr")], bw.pos[src(&map, "rShldr")]),
+        );
+        let (_, left) = snap_axis(left_vec, Some(up_axis_idx));
+        let fwd = cross(left, up);
+        let w: Mat3 = [left, up, fwd];
+        let up_axis = ['x', 'y', 'z'][up_axis_idx];
+
+        let leg_src = norm(sub(bw.pos[src(&map, "lShin")], bw.pos[src(&map, "lThigh")]))
+            + norm(sub(bw.pos[src(&map, "lFoot")], bw.pos[src(&map, "lShin")]));
+        if !(leg_src > 1e-6) {
+            bail!("{}: the rig's legs have zero length", file.display());
+        }
+        let leg_scale = canonical_leg_length() / leg_src;
+        let cm_per_unit = overrides.cm_per_unit.unwrap_or_else(|| guess_cm_per_unit(leg_src));
+
+        let mut align = [IDENTITY; NUM_JOINTS];
+        for c in 0..NUM_JOINTS {
+            let Some(s) = map.source[c] else {
+                continue;
+            };
+            let src_child_pos = match skeleton::bone_child(c).and_then(|ch| map.source[ch]) {
+                Some(sc) => Some(bw.pos[sc]),
+                None if CANONICAL[c].name.ends_with("Foot") => foot_tip(bind_bvh, &bw, s),
+                None => None,
+            };
+            match (bone_dir_canonical(c), src_child_pos) {
+                (Some(d), Some(p)) => {
+                    let e = mat_vec(&w, sub(p, bw.pos[s]));
+                    align[c] = rotation_between(d, e);
+                }
+                _ => {
+                    // Head and hands: no bone to measure, they inherit their parent's alignment.
+                    if let Some(p) = CANONICAL[c].parent {
+                        align[c] = align[p];
+                    }
+                }
+            }
+        }
+        Ok(RigMapping { map, bind_world: bw.rot, bind_local: bind_local_rot, world_to_canonical: w, align, leg_scale, cm_per_unit, up_axis, bind_description })
+    }
+
+    /// Source joints whose rotation makes up canonical joint `c`: its own joint and the unmapped
+    /// joints between it and the joint playing its canonical parent.
+    pub fn chain(&self, bvh: &Bvh, c: usize) -> Vec<usize> {
+        let Some(s) = self.map.source[c] else {
+            return Vec::new();
+        };
+        let stop = CANONICAL[c].parent.and_then(|p| self.map.source[p]);
+        let mut out = vec![s];
+        let mut j = bvh.joints[s].parent;
+        while let Some(p) = j {
+            if Some(p) == stop || self.map.source.contains(&Some(p)) {
+                break;
+            }
+            out.push(p);
+            j = bvh.joints[p].parent;
+        }
+        out
+    }
+
+    /// The file's motion (all frames) on the canonical body, at the file's frame rate.
+    pub fn to_canonical(&self, bvh: &Bvh) -> CanonicalMotion {
+        let frames = (0..bvh.num_frames()).map(|f| self.frame_to_canonical(bvh, f)).collect::<Vec<_>>();
+        CanonicalMotion { fps: bvh.fps(), rot: frames.iter().map(|f| f.0).collect(), root: frames.iter().map(|f| f.1).collect() }
+    }
+
+    fn frame_to_canonical(&self, bvh: &Bvh, f: usize) -> ([Mat3; NUM_JOINTS], Vec3) {
+        let pw = pose_world(bvh, bvh_local_pose(bvh, f));
+        let w = &self.world_to_canonical;
+        let wt = transpose(w);
+        let mut world = [IDENTITY; NUM_JOINTS];
+        let mut local = [IDENTITY; NUM_JOINTS];
+        for c in 0..NUM_JOINTS {
+            let parent_world = CANONICAL[c].parent.map(|p| world[p]).unwrap_or(IDENTITY);
+            world[c] = match self.map.source[c] {
+                Some(s) => {
+                    let delta = mat_mul(&pw.rot[s], &transpose(&self.bind_world[s]));
+                    mat_mul(&mat_mul(&mat_mul(w, &delta), &wt), &self.align[c])
+                }
+                None => parent_world,
+            };
+            local[c] = mat_mul(&transpose(&parent_world), &world[c]);
+        }
+        let hip = self.map.source[0].unwrap();
+        let root = crate::kinematics::scale(mat_vec(w, pw.pos[hip]), self.leg_scale);
+        (local, root)
+    }
+
+    /// Canonical motion back onto the source skeleton. Joints the canonical body does not have,
+    /// and all translations but the hip's, come from `carry` (frame f, or its last frame).
+    pub fn from_canonical(&self, carry: &Bvh, motion: &CanonicalMotion) -> Bvh {
+        let mut out = carry.clone();
+        let frames = motion.len();
+        out.motion = vec![0.0; frames * carry.num_channels];
+        out.frame_time = 1.0 / motion.fps;
+        let parents: Vec<Option<usize>> = carry.joints.iter().map(|j| j.parent).collect();
+        let mut mapped_to: Vec<Option<usize>> = vec![None; carry.joints.len()];
+        for (c, s) in self.map.source.iter().enumerate() {
+            if let Some(s) = s {
+                mapped_to[*s] = Some(c);
+            }
+        }
+        let w = &self.world_to_canonical;
+        let wt = transpose(w);
+        let hip = self.map.source[0].unwrap();
+        let mut previous: Option<Vec<f64>> = None;
+        for f in 0..frames {
+            let carry_frame = f.min(carry.num_frames() - 1);
+            let (mut rots, mut trans) = bvh_local_pose(carry, carry_frame);
+            let (cworld, _) = motion.world(f);
+            let mut world: Vec<Mat3> = Vec::with_capacity(rots.len());
+            for j in 0..rots.len() {
+                let parent_world = parents[j].map(|p| world[p]).unwrap_or(IDENTITY);
+                if let Some(c) = mapped_to[j] {
+                    let target = mat_mul(
+                        &mat_mul(&mat_mul(&mat_mul(&wt, &cworld[c]), &transpose(&self.align[c])), w),
+                        &self.bind_world[j],
+                    );
+                    rots[j] = mat_mul(&transpose(&parent_world), &target);
+                }
+                world.push(mat_mul(&parent_world, &rots[j]));
+            }
+            // Place the hip: through its own position channels, else by moving the file's root.
+            let target_hip = mat_vec(&wt, crate::kinematics::scale(motion.root[f], 1.0 / self.leg_scale));
+            let (_, pos) = forward_kinematics(&parents, &rots, &trans);
+            let shift = sub(target_hip, pos[hip]);
+            let movable = if carry.joints[hip].channels.iter().any(|c| !c.is_rotation()) {
+                Some(hip)
+            } else {
+                (0..carry.joints.len()).find(|&j| parents[j].is_none() && carry.joints[j].channels.iter().any(|c| !c.is_rotation()))
+            };
+            if let Some(m) = movable {
+                let parent_world = parents[m].map(|p| world[p]).unwrap_or(IDENTITY);
+                let d = mat_vec(&transpose(&parent_world), shift);
+                trans[m] = crate::kinematics::add(trans[m], d);
+            }
+            set_bvh_local_pose(&mut out, f, &rots, &trans);
+            // Keep Euler angles continuous between frames (no 360-degree flips).
+            if let Some(prev) = &previous {
+                unwrap_angles(&mut out, f, prev);
+            }
+            previous = Some(out.frame(f).to_vec());
+        }
+        out
+    }
+}
+
+fn unwrap_angles(bvh: &mut Bvh, f: usize, prev: &[f64]) {
+    let joints = bvh.joints.clone();
+    let row = bvh.frame_mut(f);
+    for j in &joints {
+        for (c, ch) in j.channels.iter().enumerate() {
+            if ch.is_rotation() {
+                let i = j.first_channel + c;
+                row[i] += 360.0 * ((prev[i] - row[i]) / 360.0).round();
+            }
+        }
+    }
+}
+
+fn foot_tip(bvh: &Bvh, bw: &PoseWorld, foot: usize) -> Option<Vec3> {
+    if let Some(child) = bvh.children(foot).next() {
+        return Some(bw.pos[child]);
+    }
+    bvh.joints[foot].end_site.map(|e| crate::kinematics::add(bw.pos[foot], mat_vec(&bw.rot[foot], e)))
+}
+
+/// Centimetres per unit from leg length (hip joint to ankle, 70-100 cm for adults).
+fn guess_cm_per_unit(leg_units: f64) -> f64 {
+    const CANDIDATES: [f64; 5] = [1.0, 100.0, 2.54, 5.644, 10.0];
+    let target = canonical_leg_length();
+    *CANDIDATES
+        .iter()
+        .min_by(|a, b| ((leg_units * **a) / target).ln().abs().total_cmp(&((leg_units * **b) / target).ln().abs()))
+        .unwrap()
+}

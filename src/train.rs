@@ -1,0 +1,766 @@
+//! Training loop for the denoiser: batches from a [`BatchSource`], diffusion noising,
+//! masked x0 + velocity loss, our own AdamW, CSV log, atomic checkpoints and exact resume.
+//!
+//! Owns: the data interface ([`Split`], [`Batch`], [`BatchSource`]), [`train`] with its
+//! [`TrainOptions`] / [`TrainSummary`], the [`AdamW`] optimizer (own implementation because
+//! candle_nn's keeps its moments private, so they could not be checkpointed),
+//! [`plot_loss`] and the [`measure_speed`] benchmark.
+//!
+//! Exact resume: every step draws from an rng derived from (seed, step) alone, and the
+//! checkpoint holds weights, moments, step and log accumulators, so a run killed and
+//! resumed produces the same weights and losses as one that never stopped.
+
+/// Which part of the data a batch is drawn from.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Split {
+    Train,
+    Test,
+}
+
+/// One batch of training windows, flat row-major buffers.
+#[derive(Clone, Debug)]
+pub struct Batch {
+    /// Number of windows in the batch.
+    pub batch: usize,
+    /// Clean motion, normalised features, shape [batch, frames, dim].
+    pub x0: Vec<f32>,
+    /// Condition X (linear interpolation of keys), normalised, shape [batch, frames, dim].
+    pub cond: Vec<f32>,
+    /// 1.0 for real frames, 0.0 for padding, shape [batch, frames].
+    pub mask: Vec<f32>,
+}
+
+/// Anything that can hand out training batches (the mocap dataset, or a synthetic one in tests).
+pub trait BatchSource {
+    /// Feature size per frame.
+    fn feature_dim(&self) -> usize;
+    /// Frames per window.
+    fn window_len(&self) -> usize;
+    /// Per-feature normalisation (mean, std) the batches were normalised with; saved beside the weights.
+    fn normalisation(&self) -> (Vec<f32>, Vec<f32>);
+    /// Draws a batch. Must be a pure function of the rng state (for exact resume).
+    fn sample(&self, rng: &mut rand_chacha::ChaCha8Rng, batch: usize, split: Split) -> Batch;
+}
+
+use std::collections::HashMap;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::{bail, Context};
+use candle_core::{Device, Tensor, Var};
+use candle_nn::VarMap;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+use crate::diffusion::{randn_tensor, Schedule, ScheduleConfig};
+use crate::model::{write_atomic, Denoiser, ModelConfig, ModelMeta, MODEL_FILE};
+
+pub const OPTIMIZER_FILE: &str = "optimizer.safetensors";
+pub const STATE_FILE: &str = "train_state.json";
+pub const LOG_FILE: &str = "log.csv";
+const LOG_HEADER: &str = "step,train_loss,test_loss,lr,elapsed_s";
+
+/// Everything that steers a training run.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct TrainOptions {
+    pub out_dir: PathBuf,
+    /// Total target step count (a resumed run continues up to this).
+    pub steps: usize,
+    /// Continue from the checkpoint in `out_dir` instead of starting fresh.
+    pub resume: bool,
+    pub batch_size: usize,
+    /// Peak learning rate, reached after `warmup_steps`, then cosine decay to
+    /// `lr * min_lr_frac` at `steps`.
+    pub lr: f64,
+    pub warmup_steps: usize,
+    pub min_lr_frac: f64,
+    /// Decoupled weight decay, applied to matrices only (not biases, norms, embeddings).
+    pub weight_decay: f64,
+    /// Global gradient-norm clip; 0 disables.
+    pub grad_clip: f64,
+    /// Probability a sample trains the unconditioned model (cond_keep = 0).
+    pub cond_drop: f32,
+    /// Weight of the masked velocity (frame difference) MSE next to the x0 MSE.
+    pub velocity_weight: f32,
+    pub seed: u64,
+    pub checkpoint_every: usize,
+    pub eval_every: usize,
+    /// Test batches per evaluation (0 disables evaluation).
+    pub eval_batches: usize,
+    /// A log row every this many steps (train_loss is the mean since the previous row).
+    pub log_every: usize,
+    /// Stop with a checkpoint once this step is reached, as if killed there (time-boxed
+    /// sessions, resume tests). The lr schedule still follows `steps`.
+    pub stop_after: Option<usize>,
+    pub model: ModelConfig,
+    pub schedule: ScheduleConfig,
+    pub progress: bool,
+}
+
+impl TrainOptions {
+    /// Defaults: batch 64, lr 1e-3 with 200 warmup steps and cosine decay to 10%,
+    /// weight decay 0.01, clip 1.0, cond_drop 0.15, velocity weight 1.0.
+    pub fn new(out_dir: impl Into<PathBuf>, model: ModelConfig, steps: usize) -> Self {
+        TrainOptions {
+            out_dir: out_dir.into(),
+            steps,
+            resume: false,
+            batch_size: 64,
+            lr: 1e-3,
+            warmup_steps: 200,
+            min_lr_frac: 0.1,
+            weight_decay: 0.01,
+            grad_clip: 1.0,
+            cond_drop: 0.15,
+            velocity_weight: 1.0,
+            seed: 0,
+            checkpoint_every: 500,
+            eval_every: 250,
+            eval_batches: 4,
+            log_every: 10,
+            stop_after: None,
+            model,
+            schedule: ScheduleConfig::default(),
+            progress: true,
+        }
+    }
+
+    /// Learning rate used for step `step` (1-based).
+    pub fn lr_at(&self, step: usize) -> f64 {
+        if self.warmup_steps > 0 && step <= self.warmup_steps {
+            return self.lr * step as f64 / self.warmup_steps as f64;
+        }
+        let span = self.steps.saturating_sub(self.warmup_steps).max(1) as f64;
+        let progress = ((step - self.warmup_steps.min(step)) as f64 / span).min(1.0);
+        let cos = 0.5 * (1.0 + (std::f64::consts::PI * progress).cos());
+        self.lr * (self.min_lr_frac + (1.0 - self.min_lr_frac) * cos)
+    }
+}
+
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct TrainSummary {
+    /// Steps completed in total (including earlier sessions).
+    pub steps: usize,
+    pub final_train_loss: f64,
+    /// NaN when evaluation is disabled.
+    pub final_test_loss: f64,
+    /// Wall time of all sessions together.
+    pub wall_s: f64,
+    pub params: usize,
+}
+
+/// `train_state.json`: the commit record of a checkpoint. It is written last, and the
+/// fingerprints let resume refuse a checkpoint torn by a kill between file renames.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+struct TrainState {
+    step: usize,
+    seed: u64,
+    elapsed_s: f64,
+    /// Loss accumulated since the last log row (so log rows match an unbroken run).
+    loss_sum: f64,
+    loss_count: usize,
+    last_train_loss: f64,
+    last_test_loss: Option<f64>,
+    model: ModelConfig,
+    model_fingerprint: String,
+    optimizer_fingerprint: String,
+}
+
+/// AdamW with decoupled weight decay and explicit, saveable moments.
+pub struct AdamW {
+    /// Sorted by name so saving, loading and the update order are deterministic.
+    params: Vec<(String, Var)>,
+    m: Vec<Tensor>,
+    v: Vec<Tensor>,
+    /// Updates applied so far (bias correction uses it).
+    pub step: usize,
+    pub beta1: f64,
+    pub beta2: f64,
+    pub eps: f64,
+}
+
+impl AdamW {
+    pub fn new(varmap: &VarMap) -> candle_core::Result<Self> {
+        let mut params: Vec<(String, Var)> =
+            varmap.data().lock().unwrap().iter().map(|(k, v)| (k.clone(), v.clone())).collect();
+        params.sort_by(|a, b| a.0.cmp(&b.0));
+        let m = params.iter().map(|(_, p)| p.zeros_like()).collect::<candle_core::Result<_>>()?;
+        let v = params.iter().map(|(_, p)| p.zeros_like()).collect::<candle_core::Result<_>>()?;
+        Ok(AdamW { params, m, v, step: 0, beta1: 0.9, beta2: 0.999, eps: 1e-8 })
+    }
+
+    /// Weight decay only on matrices: decaying norms, biases or embeddings hurts.
+    fn decays(name: &str) -> bool {
+        name.ends_with(".weight")
+    }
+
+    /// Applies one update; returns the global gradient norm before clipping.
+    /// A parameter without a gradient is an error: it would silently never train.
+    pub fn step(
+        &mut self,
+        grads: &candle_core::backprop::GradStore,
+        lr: f64,
+        weight_decay: f64,
+        grad_clip: f64,
+    ) -> anyhow::Result<f64> {
+        let mut gs = Vec::with_capacity(self.params.len());
+        let mut sq = 0f64;
+        for (name, p) in &self.params {
+            let g = grads.get(p.as_tensor()).with_context(|| format!("no gradient for {name}"))?;
+            sq += g.sqr()?.sum_all()?.to_scalar::<f32>()? as f64;
+            gs.push(g.clone());
+        }
+        let norm = sq.sqrt();
+        let scale = if grad_clip > 0.0 && norm > grad_clip { grad_clip / norm } else { 1.0 };
+        self.step += 1;
+        let bc1 = 1.0 - self.beta1.powi(self.step as i32);
+        let bc2 = 1.0 - self.beta2.powi(self.step as i32);
+        for (i, (name, p)) in self.params.iter().enumerate() {
+            let g = if scale != 1.0 { (&gs[i] * scale)? } else { gs[i].clone() };
+            let m = ((&self.m[i] * self.beta1)? + (&g * (1.0 - self.beta1))?)?;
+            let v = ((&self.v[i] * self.beta2)? + (g.sqr()? * (1.0 - self.beta2))?)?;
+            let update = ((&m / bc1)? / ((&v / bc2)?.sqrt()? + self.eps)?)?;
+            let mut theta = p.as_tensor().detach();
+            if Self::decays(name) && weight_decay > 0.0 {
+                theta = (theta * (1.0 - lr * weight_decay))?;
+            }
+            p.set(&(theta - (update * lr)?)?)?;
+            self.m[i] = m;
+            self.v[i] = v;
+        }
+        Ok(norm)
+    }
+
+    /// Moments as `m.<name>` / `v.<name>` plus the step count as a u32 scalar `step`.
+    pub fn save(&self, path: &Path) -> anyhow::Result<()> {
+        let mut map: HashMap<String, Tensor> = HashMap::new();
+        for (i, (name, _)) in self.params.iter().enumerate() {
+            map.insert(format!("m.{name}"), self.m[i].clone());
+            map.insert(format!("v.{name}"), self.v[i].clone());
+        }
+        map.insert("step".into(), Tensor::new(&[self.step as u32], &Device::Cpu)?);
+        write_atomic(path, |tmp| Ok(candle_core::safetensors::save(&map, tmp)?))
+    }
+
+    pub fn load(&mut self, path: &Path) -> anyhow::Result<()> {
+        let mut map = candle_core::safetensors::load(path, &Device::Cpu)
+            .with_context(|| format!("reading {}", path.display()))?;
+        for (i, (name, p)) in self.params.iter().enumerate() {
+            let m = map.remove(&format!("m.{name}")).with_context(|| format!("no m.{name}"))?;
+            let v = map.remove(&format!("v.{name}")).with_context(|| format!("no v.{name}"))?;
+            if m.dims() != p.dims() || v.dims() != p.dims() {
+                bail!("optimizer moment shape mismatch for {name}");
+            }
+            self.m[i] = m;
+            self.v[i] = v;
+        }
+        let step = map.remove("step").context("optimizer file has no step")?;
+        self.step = step.to_vec1::<u32>()?[0] as usize;
+        Ok(())
+    }
+}
+
+/// Model inputs for one batch, drawn the same way in training, evaluation and benchmarks.
+struct Prepared {
+    x_t: Tensor,
+    t: Tensor,
+    cond: Tensor,
+    keep: Tensor,
+    x0: Tensor,
+    mask: Tensor,
+    /// False when every frame is real: the attention mask can then be skipped.
+    has_padding: bool,
+    mask_sum: f64,
+    vel_mask_sum: f64,
+}
+
+fn prepare(
+    batch: &Batch,
+    frames: usize,
+    dim: usize,
+    sched: &Schedule,
+    cond_drop: f32,
+    rng: &mut ChaCha8Rng,
+) -> anyhow::Result<Prepared> {
+    let b = batch.batch;
+    if batch.x0.len() != b * frames * dim || batch.cond.len() != b * frames * dim || batch.mask.len() != b * frames {
+        bail!("batch buffers do not match [{b},{frames},{dim}]");
+    }
+    let dev = Device::Cpu;
+    let x0 = Tensor::from_slice(&batch.x0, (b, frames, dim), &dev)?;
+    let cond = Tensor::from_slice(&batch.cond, (b, frames, dim), &dev)?;
+    let mask = Tensor::from_slice(&batch.mask, (b, frames), &dev)?;
+    let ts: Vec<usize> = (0..b).map(|_| rng.gen_range(0..sched.timesteps())).collect();
+    let keep: Vec<f32> = (0..b).map(|_| if rng.gen::<f32>() < cond_drop { 0.0 } else { 1.0 }).collect();
+    let noise = randn_tensor(rng, &[b, frames, dim])?;
+    let x_t = sched.q_sample(&x0, &ts, &noise)?;
+    let t = Tensor::from_vec(ts.iter().map(|&v| v as u32).collect::<Vec<_>>(), b, &dev)?;
+    let keep = Tensor::from_vec(keep, b, &dev)?;
+    let mut vel_mask_sum = 0.0;
+    for row in batch.mask.chunks(frames) {
+        vel_mask_sum += row.windows(2).map(|w| (w[0] * w[1]) as f64).sum::<f64>();
+    }
+    Ok(Prepared {
+        x_t,
+        t,
+        cond,
+        keep,
+        x0,
+        mask,
+        has_padding: batch.mask.iter().any(|&m| m == 0.0),
+        mask_sum: batch.mask.iter().map(|&m| m as f64).sum(),
+        vel_mask_sum,
+    })
+}
+
+/// Masked MSE on x0 plus `velocity_weight` times masked MSE on frame differences.
+fn loss_of(model: &Denoiser, p: &Prepared, velocity_weight: f32) -> candle_core::Result<Tensor> {
+    let mask = if p.has_padding { Some(&p.mask) } else { None };
+    let x0_hat = model.forward_masked(&p.x_t, &p.t, Some(&p.cond), &p.keep, mask)?;
+    let (_, f, d) = p.x0.dims3()?;
+    let m3 = p.mask.unsqueeze(2)?;
+    let x0_loss = ((&x0_hat - &p.x0)?.sqr()?.broadcast_mul(&m3)?.sum_all()?
+        / (p.mask_sum * d as f64).max(1.0))?;
+    if velocity_weight == 0.0 || f < 2 {
+        return Ok(x0_loss);
+    }
+    let vel = |x: &Tensor| -> candle_core::Result<Tensor> { x.narrow(1, 1, f - 1)? - x.narrow(1, 0, f - 1)? };
+    let vm = (p.mask.narrow(1, 1, f - 1)? * p.mask.narrow(1, 0, f - 1)?)?.unsqueeze(2)?;
+    let vel_loss = ((vel(&x0_hat)? - vel(&p.x0)?)?.sqr()?.broadcast_mul(&vm)?.sum_all()?
+        / (p.vel_mask_sum * d as f64).max(1.0))?;
+    x0_loss + (vel_loss * velocity_weight as f64)?
+}
+
+/// Keeps freed buffers in the heap instead of returning them to the OS.
+///
+/// candle allocates a fresh Vec for every op result; training tensors (a few MB) exceed
+/// glibc's mmap threshold, so each one is mmapped, page-faulted in and unmapped again.
+/// Raising the thresholds (the same as GLIBC_TUNABLES=glibc.malloc.mmap_threshold=1G:
+/// glibc.malloc.trim_threshold=4G) took a batch-64 step from 1.34 s to 0.81 s here.
+/// Process-wide and idempotent; costs only memory that stays reserved.
+pub fn tune_allocator() {
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    {
+        extern "C" {
+            fn mallopt(param: std::os::raw::c_int, value: std::os::raw::c_int) -> std::os::raw::c_int;
+        }
+        const M_TRIM_THRESHOLD: std::os::raw::c_int = -1;
+        const M_MMAP_THRESHOLD: std::os::raw::c_int = -3;
+        // SAFETY: mallopt only changes allocator tunables; any value is accepted or refused.
+        unsafe {
+            // glibc caps the mmap threshold at HEAP_MAX/2 (32 MiB on 64-bit).
+            mallopt(M_MMAP_THRESHOLD, 32 * 1024 * 1024);
+            mallopt(M_TRIM_THRESHOLD, i32::MAX);
+        }
+    }
+}
+
+/// splitmix64 finaliser: decorrelates nearby (seed, step) pairs.
+fn mix64(mut z: u64) -> u64 {
+    z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+/// The rng of training step `step`: a pure function of (seed, step), which is what makes
+/// resume exact without saving rng state.
+pub fn step_rng(seed: u64, step: usize) -> ChaCha8Rng {
+    ChaCha8Rng::seed_from_u64(mix64(seed ^ mix64(step as u64)))
+}
+
+/// Fixed rng for evaluation so test losses are comparable across steps and sessions.
+fn eval_rng(seed: u64) -> ChaCha8Rng {
+    ChaCha8Rng::seed_from_u64(mix64(seed ^ 0x7E57_7E57_7E57_7E57))
+}
+
+fn evaluate(
+    model: &Denoiser,
+    source: &dyn BatchSource,
+    opts: &TrainOptions,
+    sched: &Schedule,
+) -> anyhow::Result<f64> {
+    let mut rng = eval_rng(opts.seed);
+    let mut total = 0.0;
+    for _ in 0..opts.eval_batches {
+        let batch = source.sample(&mut rng, opts.batch_size, Split::Test);
+        let p = prepare(&batch, source.window_len(), source.feature_dim(), sched, opts.cond_drop, &mut rng)?;
+        total += loss_of(model, &p, opts.velocity_weight)?.to_scalar::<f32>()? as f64;
+    }
+    Ok(total / opts.eval_batches as f64)
+}
+
+/// FNV-1a over the file bytes; cheap and enough to detect a torn checkpoint.
+fn fingerprint(path: &Path) -> anyhow::Result<String> {
+    let bytes = std::fs::read(path).with_context(|| format!("reading {}", path.display()))?;
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for b in &bytes {
+        h ^= *b as u64;
+        h = h.wrapping_mul(0x100_0000_01b3);
+    }
+    Ok(format!("{:016x}-{}", h, bytes.len()))
+}
+
+fn read_state(dir: &Path) -> anyhow::Result<Option<TrainState>> {
+    let path = dir.join(STATE_FILE);
+    if !path.exists() {
+        return Ok(None);
+    }
+    let text = std::fs::read_to_string(&path)?;
+    Ok(Some(serde_json::from_str(&text).with_context(|| format!("parsing {}", path.display()))?))
+}
+
+/// Keeps the header and the rows up to `max_step`, dropping rows a killed run wrote past
+/// its last checkpoint; creates the file with a header when absent.
+fn truncate_log(path: &Path, max_step: usize) -> anyhow::Result<()> {
+    let mut out = String::from(LOG_HEADER);
+    out.push('\n');
+    if let Ok(text) = std::fs::read_to_string(path) {
+        for line in text.lines().skip(1) {
+            let step = line.split(',').next().and_then(|s| s.parse::<usize>().ok());
+            if matches!(step, Some(s) if s <= max_step) {
+                out.push_str(line);
+                out.push('\n');
+            }
+        }
+    }
+    write_atomic(path, |tmp| Ok(std::fs::write(tmp, &out)?))
+}
+
+/// Trains (or resumes training of) the denoiser on `source` and checkpoints to `out_dir`.
+pub fn train(source: &dyn BatchSource, opts: &TrainOptions) -> anyhow::Result<TrainSummary> {
+    tune_allocator();
+    let dir = &opts.out_dir;
+    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    if opts.batch_size == 0 || opts.checkpoint_every == 0 || opts.log_every == 0 || opts.eval_every == 0 {
+        bail!("batch_size, checkpoint_every, log_every and eval_every must be positive");
+    }
+    if source.feature_dim() != opts.model.feature_dim || source.window_len() > opts.model.window_len {
+        bail!(
+            "data is [{} frames, {} features] but the model is [{}, {}]",
+            source.window_len(),
+            source.feature_dim(),
+            opts.model.window_len,
+            opts.model.feature_dim
+        );
+    }
+    let sched = Schedule::from_config(&opts.schedule);
+    let previous = read_state(dir)?;
+    if previous.is_some() && !opts.resume {
+        bail!(
+            "{} already holds a checkpoint (step {}); resume it or use another directory",
+            dir.display(),
+            previous.as_ref().unwrap().step
+        );
+    }
+    let model_cfg = match &previous {
+        Some(s) if s.model != opts.model => {
+            eprintln!("resume: using the checkpoint's model config, not the one given");
+            s.model.clone()
+        }
+        Some(s) => s.model.clone(),
+        None => opts.model.clone(),
+    };
+    let (mut model, mut varmap) = Denoiser::fresh(&model_cfg, opts.seed)?;
+    let (mean, std) = source.normalisation();
+    model.meta = ModelMeta { norm_mean: mean, norm_std: std, schedule: opts.schedule.clone() };
+    let mut opt = AdamW::new(&varmap)?;
+
+    let mut step = 0usize;
+    let mut elapsed_before = 0.0;
+    let mut loss_sum = 0.0;
+    let mut loss_count = 0usize;
+    let mut last_train = f64::NAN;
+    let mut last_test: Option<f64> = None;
+    let log_path = dir.join(LOG_FILE);
+    if let Some(state) = &previous {
+        if state.seed != opts.seed {
+            bail!("checkpoint was trained with seed {}, not {}", state.seed, opts.seed);
+        }
+        if fingerprint(&dir.join(MODEL_FILE))? != state.model_fingerprint
+            || fingerprint(&dir.join(OPTIMIZER_FILE))? != state.optimizer_fingerprint
+        {
+            bail!("checkpoint in {} is torn (files from different steps)", dir.display());
+        }
+        varmap.load(dir.join(MODEL_FILE))?;
+        opt.load(&dir.join(OPTIMIZER_FILE))?;
+        if opt.step != state.step {
+            bail!("optimizer is at step {} but train_state says {}", opt.step, state.step);
+        }
+        step = state.step;
+        elapsed_before = state.elapsed_s;
+        loss_sum = state.loss_sum;
+        loss_count = state.loss_count;
+        last_train = state.last_train_loss;
+        last_test = state.last_test_loss;
+    }
+    truncate_log(&log_path, step)?;
+    let mut log = std::fs::OpenOptions::new().append(true).open(&log_path)?;
+
+    let end = opts.stop_after.map_or(opts.steps, |s| s.min(opts.steps));
+    let bar = if opts.progress {
+        let bar = indicatif::ProgressBar::new(opts.steps as u64);
+        bar.set_style(
+            indicatif::ProgressStyle::with_template(
+                "{bar:30} {pos}/{len} [{elapsed_precise}<{eta_precise}] {per_sec} {msg}",
+            )
+            .unwrap(),
+        );
+        bar.set_position(step as u64);
+        bar.reset_eta();
+        bar
+    } else {
+        indicatif::ProgressBar::hidden()
+    };
+    let started = Instant::now();
+    let (frames, dim) = (source.window_len(), source.feature_dim());
+
+    let checkpoint = |model: &Denoiser, opt: &AdamW, state: TrainState| -> anyhow::Result<()> {
+        model.save(dir)?;
+        opt.save(&dir.join(OPTIMIZER_FILE))?;
+        let state = TrainState {
+            model_fingerprint: fingerprint(&dir.join(MODEL_FILE))?,
+            optimizer_fingerprint: fingerprint(&dir.join(OPTIMIZER_FILE))?,
+            ..state
+        };
+        let json = serde_json::to_string_pretty(&state)?;
+        write_atomic(&dir.join(STATE_FILE), |tmp| Ok(std::fs::write(tmp, &json)?))
+    };
+
+    while step < end {
+        let s = step + 1;
+        let lr = opts.lr_at(s);
+        let mut rng = step_rng(opts.seed, s);
+        let batch = source.sample(&mut rng, opts.batch_size, Split::Train);
+        let p = prepare(&batch, frames, dim, &sched, opts.cond_drop, &mut rng)?;
+        let loss = loss_of(&model, &p, opts.velocity_weight)?;
+        let loss_v = loss.to_scalar::<f32>()? as f64;
+        if !loss_v.is_finite() {
+            bail!("loss became {loss_v} at step {s}");
+        }
+        let grads = loss.backward()?;
+        opt.step(&grads, lr, opts.weight_decay, opts.grad_clip)?;
+        step = s;
+        loss_sum += loss_v;
+        loss_count += 1;
+
+        let is_last = step == end;
+        let do_eval = opts.eval_batches > 0 && (step % opts.eval_every == 0 || is_last);
+        let test = if do_eval { Some(evaluate(&model, source, opts, &sched)?) } else { None };
+        if test.is_some() {
+            last_test = test;
+        }
+        if step % opts.log_every == 0 || test.is_some() || is_last {
+            last_train = loss_sum / loss_count as f64;
+            let elapsed = elapsed_before + started.elapsed().as_secs_f64();
+            let test_s = test.map_or(String::new(), |v| format!("{v:.6}"));
+            writeln!(log, "{step},{last_train:.6},{test_s},{lr:.6e},{elapsed:.3}")?;
+            log.flush()?;
+            loss_sum = 0.0;
+            loss_count = 0;
+            bar.set_message(match last_test {
+                Some(t) => format!("loss {last_train:.4} test {t:.4}"),
+                None => format!("loss {last_train:.4}"),
+            });
+        }
+        bar.set_position(step as u64);
+        if step % opts.checkpoint_every == 0 || is_last {
+            let state = TrainState {
+                step,
+                seed: opts.seed,
+                elapsed_s: elapsed_before + started.elapsed().as_secs_f64(),
+                loss_sum,
+                loss_count,
+                last_train_loss: last_train,
+                last_test_loss: last_test,
+                model: model_cfg.clone(),
+                model_fingerprint: String::new(),
+                optimizer_fingerprint: String::new(),
+            };
+            checkpoint(&model, &opt, state)?;
+        }
+    }
+    bar.finish_and_clear();
+    // A resumed run that was already complete still reports its last numbers.
+    Ok(TrainSummary {
+        steps: step,
+        final_train_loss: last_train,
+        final_test_loss: last_test.unwrap_or(f64::NAN),
+        wall_s: elapsed_before + started.elapsed().as_secs_f64(),
+        params: model.num_params(),
+    })
+}
+
+/// One parsed log row; `None` where the CSV cell is blank.
+#[derive(Clone, Debug, PartialEq)]
+pub struct LogRow {
+    pub step: usize,
+    pub train_loss: Option<f64>,
+    pub test_loss: Option<f64>,
+    pub lr: Option<f64>,
+    pub elapsed_s: Option<f64>,
+}
+
+/// Reads `log.csv` as written by [`train`].
+pub fn read_log(csv: &Path) -> anyhow::Result<Vec<LogRow>> {
+    let text = std::fs::read_to_string(csv).with_context(|| format!("reading {}", csv.display()))?;
+    let cell = |c: Option<&str>| c.and_then(|s| s.trim().parse::<f64>().ok());
+    let mut rows = Vec::new();
+    for line in text.lines().skip(1).filter(|l| !l.trim().is_empty()) {
+        let mut it = line.split(',');
+        let step = it.next().unwrap_or("").trim().parse::<usize>().with_context(|| format!("bad log row {line:?}"))?;
+        rows.push(LogRow { step, train_loss: cell(it.next()), test_loss: cell(it.next()), lr: cell(it.next()), elapsed_s: cell(it.next()) });
+    }
+    Ok(rows)
+}
+
+/// Draws train and test loss against step (log y) into a PNG. If text rendering fails
+/// (no usable font), the curves are drawn without labels.
+pub fn plot_loss(csv: &Path, png: &Path) -> anyhow::Result<()> {
+    let rows = read_log(csv)?;
+    let train: Vec<(f64, f64)> =
+        rows.iter().filter_map(|r| r.train_loss.filter(|v| *v > 0.0).map(|v| (r.step as f64, v))).collect();
+    let test: Vec<(f64, f64)> =
+        rows.iter().filter_map(|r| r.test_loss.filter(|v| *v > 0.0).map(|v| (r.step as f64, v))).collect();
+    if train.is_empty() && test.is_empty() {
+        bail!("{} has no loss values to plot", csv.display());
+    }
+    if draw_loss(png, &train, &test, true).is_err() {
+        draw_loss(png, &train, &test, false)?;
+    }
+    Ok(())
+}
+
+fn draw_loss(png: &Path, train: &[(f64, f64)], test: &[(f64, f64)], text: bool) -> anyhow::Result<()> {
+    use plotters::prelude::*;
+    let all = train.iter().chain(test);
+    let (mut x_max, mut y_min, mut y_max) = (1.0f64, f64::INFINITY, 0.0f64);
+    for &(x, y) in all {
+        x_max = x_max.max(x);
+        y_min = y_min.min(y);
+        y_max = y_max.max(y);
+    }
+    let (y_lo, y_hi) = (y_min * 0.9, (y_max * 1.1).max(y_min * 1.2));
+    let root = BitMapBackend::new(png, (900, 600)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| anyhow::anyhow!("{e}"))?;
+    let mut builder = ChartBuilder::on(&root);
+    builder.margin(15);
+    if text {
+        builder.caption("training loss", ("sans-serif", 24)).x_label_area_size(40).y_label_area_size(70);
+    }
+    let mut chart = builder
+        .build_cartesian_2d(0f64..x_max, (y_lo..y_hi).log_scale())
+        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    if text {
+        chart
+            .configure_mesh()
+            .x_desc("step")
+            .y_desc("loss")
+            .draw()
+            .map_err(|e| anyhow::anyhow!("{e}"))?;
+    } else {
+        chart
+            .configure_mesh()
+            .disable_x_mesh()
+            .disable_y_mesh()
+            .x_labels(0)
+            .y_labels(0)
+            .draw()
+            .map_err(|e| anyhow::anyhow!("{e}"))?;
+    }
+    let train_series = chart
+        .draw_series(LineSeries::new(train.iter().copied(), &BLUE))
+        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    if text {
+        train_series.label("train").legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLUE));
+    }
+    let test_series = chart
+        .draw_series(LineSeries::new(test.iter().copied(), RED.stroke_width(2)))
+        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    if text {
+        test_series.label("test").legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], RED));
+        chart
+            .configure_series_labels()
+            .background_style(WHITE.mix(0.8))
+            .border_style(BLACK)
+            .draw()
+            .map_err(|e| anyhow::anyhow!("{e}"))?;
+    }
+    root.present().map_err(|e| anyhow::anyhow!("{e}"))?;
+    Ok(())
+}
+
+/// Timings of one model configuration on this machine.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct SpeedReport {
+    pub params: usize,
+    pub flops_per_forward: u64,
+    /// Median wall time of one batch-1 forward over a full window.
+    pub forward_ms_median: f64,
+    /// Median wall time of one batch-64 training step (forward, loss, backward, AdamW).
+    pub train_step_ms_median: f64,
+    pub gflops_forward: f64,
+    /// Counting a training step as 3 forwards' worth of matmul FLOPs.
+    pub gflops_train: f64,
+}
+
+/// Times `reps` batch-1 forwards and max(reps / 5, 3) batch-64 training steps on random
+/// data (after one warm-up each) and reports medians.
+pub fn measure_speed(cfg: &ModelConfig, reps: usize) -> anyhow::Result<SpeedReport> {
+    let reps = reps.max(1);
+    tune_allocator();
+    let (model, varmap) = Denoiser::fresh(cfg, 0)?;
+    let sched = Schedule::cosine(1000);
+    let mut rng = ChaCha8Rng::seed_from_u64(1);
+    let (f, d) = (cfg.window_len, cfg.feature_dim);
+    let x = randn_tensor(&mut rng, &[1, f, d])?;
+    let c = randn_tensor(&mut rng, &[1, f, d])?;
+    let t = Tensor::new(&[500u32], &Device::Cpu)?;
+    let keep = Tensor::new(&[1f32], &Device::Cpu)?;
+    let median = |mut v: Vec<f64>| {
+        v.sort_by(|a, b| a.partial_cmp(b).unwrap());
+        v[v.len() / 2]
+    };
+    let mut fwd = Vec::with_capacity(reps);
+    for i in 0..=reps {
+        let t0 = Instant::now();
+        // candle's CPU backend is eager: the output is fully computed on return.
+        let _y = model.forward(&x, &t, Some(&c), &keep)?;
+        if i > 0 {
+            fwd.push(t0.elapsed().as_secs_f64() * 1e3);
+        }
+    }
+    let b = 64;
+    let batch = Batch {
+        batch: b,
+        x0: crate::diffusion::randn_vec(&mut rng, b * f * d),
+        cond: crate::diffusion::randn_vec(&mut rng, b * f * d),
+        mask: vec![1.0; b * f],
+    };
+    let mut opt = AdamW::new(&varmap)?;
+    let train_reps = (reps / 5).max(3);
+    let mut steps = Vec::with_capacity(train_reps);
+    for i in 0..=train_reps {
+        let t0 = Instant::now();
+        let p = prepare(&batch, f, d, &sched, 0.15, &mut rng)?;
+        let loss = loss_of(&model, &p, 1.0)?;
+        let grads = loss.backward()?;
+        opt.step(&grads, 1e-4, 0.01, 1.0)?;
+        if i > 0 {
+            steps.push(t0.elapsed().as_secs_f64() * 1e3);
+        }
+    }
+    let forward_ms = median(fwd);
+    let step_ms = median(steps);
+    let flops = model.flops_per_forward(1);
+    Ok(SpeedReport {
+        params: model.num_params(),
+        flops_per_forward: flops,
+        forward_ms_median: forward_ms,
+        train_step_ms_median: step_ms,
+        gflops_forward: flops as f64 / (forward_ms * 1e-3) / 1e9,
+        gflops_train: 3.0 * model.flops_per_forward(b) as f64 / (step_ms * 1e-3) / 1e9,
+    })
+}
