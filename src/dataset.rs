@@ -328,12 +328,12 @@ pub fn random_key_condition(rng: &mut ChaCha8Rng, clip: &[f32], valid: usize) ->
     let count = rng.gen_range(2.min(max_keys)..=max_keys);
     let mut frames: Vec<usize> = rand::seq::index::sample(rng, valid, count).into_vec();
     frames.sort_unstable();
-    let keys: Vec<(usize, &[f32])> = frames
+    let keys: Vec<(f64, &[f32])> = frames
         .iter()
         .map(|&f| {
             let shift = rng.gen_range(-KEY_SHIFT_FRAMES..=KEY_SHIFT_FRAMES);
             let placed = (f as i64 + shift).clamp(0, valid as i64 - 1) as usize;
-            (placed, &clip[f * FEATURE_DIM..(f + 1) * FEATURE_DIM])
+            (placed as f64, &clip[f * FEATURE_DIM..(f + 1) * FEATURE_DIM])
         })
         .collect();
     features::interpolate_keys(&keys, WINDOW)

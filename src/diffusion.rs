@@ -26,7 +26,12 @@ pub struct ScheduleConfig {
 
 impl Default for ScheduleConfig {
     fn default() -> Self {
-        ScheduleConfig { kind: "cosine".into(), timesteps: 1000, cosine_s: 0.008, max_beta: 0.999 }
+        ScheduleConfig {
+            kind: "cosine".into(),
+            timesteps: 1000,
+            cosine_s: 0.008,
+            max_beta: 0.999,
+        }
     }
 }
 
@@ -50,26 +55,32 @@ pub struct Schedule {
 impl Schedule {
     /// Nichol & Dhariwal cosine schedule, s = 0.008, betas clipped at 0.999.
     pub fn cosine(timesteps: usize) -> Self {
-        Self::from_config(&ScheduleConfig { timesteps, ..ScheduleConfig::default() })
+        Self::from_config(&ScheduleConfig {
+            timesteps,
+            ..ScheduleConfig::default()
+        })
     }
 
     pub fn from_config(cfg: &ScheduleConfig) -> Self {
         assert!(cfg.timesteps > 0, "schedule needs at least one timestep");
         let n = cfg.timesteps;
         let f = |t: f64| {
-            let x = (t / n as f64 + cfg.cosine_s) / (1.0 + cfg.cosine_s) * std::f64::consts::FRAC_PI_2;
+            let x =
+                (t / n as f64 + cfg.cosine_s) / (1.0 + cfg.cosine_s) * std::f64::consts::FRAC_PI_2;
             x.cos().powi(2)
         };
-        let betas: Vec<f64> =
-            (0..n).map(|i| (1.0 - f(i as f64 + 1.0) / f(i as f64)).min(cfg.max_beta)).collect();
+        let betas: Vec<f64> = (0..n)
+            .map(|i| (1.0 - f(i as f64 + 1.0) / f(i as f64)).min(cfg.max_beta))
+            .collect();
         let mut alphas_cumprod = Vec::with_capacity(n);
         let mut acc = 1.0;
         for b in &betas {
             acc *= 1.0 - b;
             alphas_cumprod.push(acc);
         }
-        let alphas_cumprod_prev: Vec<f64> =
-            (0..n).map(|i| if i == 0 { 1.0 } else { alphas_cumprod[i - 1] }).collect();
+        let alphas_cumprod_prev: Vec<f64> = (0..n)
+            .map(|i| if i == 0 { 1.0 } else { alphas_cumprod[i - 1] })
+            .collect();
         let posterior_variance = (0..n)
             .map(|i| betas[i] * (1.0 - alphas_cumprod_prev[i]) / (1.0 - alphas_cumprod[i]))
             .collect();
@@ -77,12 +88,17 @@ impl Schedule {
             .map(|i| betas[i] * alphas_cumprod_prev[i].sqrt() / (1.0 - alphas_cumprod[i]))
             .collect();
         let posterior_mean_coef2 = (0..n)
-            .map(|i| (1.0 - alphas_cumprod_prev[i]) * (1.0 - betas[i]).sqrt() / (1.0 - alphas_cumprod[i]))
+            .map(|i| {
+                (1.0 - alphas_cumprod_prev[i]) * (1.0 - betas[i]).sqrt() / (1.0 - alphas_cumprod[i])
+            })
             .collect();
         Schedule {
             config: cfg.clone(),
             sqrt_alphas_cumprod: alphas_cumprod.iter().map(|a| a.sqrt()).collect(),
-            sqrt_one_minus_alphas_cumprod: alphas_cumprod.iter().map(|a| (1.0 - a).sqrt()).collect(),
+            sqrt_one_minus_alphas_cumprod: alphas_cumprod
+                .iter()
+                .map(|a| (1.0 - a).sqrt())
+                .collect(),
             betas,
             alphas_cumprod,
             alphas_cumprod_prev,
@@ -116,8 +132,15 @@ impl Schedule {
 
     /// One ancestral DDPM step t -> t-1 from an x0 prediction: posterior mean plus
     /// sqrt(posterior variance) * noise; at t = 0 the mean alone is returned.
-    pub fn ddpm_step(&self, x_t: &Tensor, x0_hat: &Tensor, t: usize, noise: &Tensor) -> Result<Tensor> {
-        let mean = ((x0_hat * self.posterior_mean_coef1[t])? + (x_t * self.posterior_mean_coef2[t])?)?;
+    pub fn ddpm_step(
+        &self,
+        x_t: &Tensor,
+        x0_hat: &Tensor,
+        t: usize,
+        noise: &Tensor,
+    ) -> Result<Tensor> {
+        let mean =
+            ((x0_hat * self.posterior_mean_coef1[t])? + (x_t * self.posterior_mean_coef2[t])?)?;
         if t == 0 {
             return Ok(mean);
         }
@@ -140,7 +163,10 @@ impl Schedule {
         let a_prev = t_prev.map_or(1.0, |p| self.alphas_cumprod[p]);
         // Implied noise of the x0 prediction.
         let eps = ((x_t - (x0_hat * a_t.sqrt())?)? / (1.0 - a_t).sqrt())?;
-        let sigma = eta * ((1.0 - a_prev) / (1.0 - a_t) * (1.0 - a_t / a_prev)).max(0.0).sqrt();
+        let sigma = eta
+            * ((1.0 - a_prev) / (1.0 - a_t) * (1.0 - a_t / a_prev))
+                .max(0.0)
+                .sqrt();
         let dir = (1.0 - a_prev - sigma * sigma).max(0.0).sqrt();
         let out = ((x0_hat * a_prev.sqrt())? + (eps * dir)?)?;
         if sigma > 0.0 {
@@ -231,7 +257,11 @@ where
     for (i, &t) in timesteps.iter().enumerate() {
         let x0_hat = denoise(&x, i, t)?;
         let t_prev = timesteps.get(i + 1).copied();
-        let noise = if eta > 0.0 { randn_tensor(rng, &shape)? } else { x.zeros_like()? };
+        let noise = if eta > 0.0 {
+            randn_tensor(rng, &shape)?
+        } else {
+            x.zeros_like()?
+        };
         x = sched.ddim_step(&x, &x0_hat, t, t_prev, eta, &noise)?;
     }
     Ok(x)

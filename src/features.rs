@@ -159,24 +159,25 @@ impl Normalizer {
 }
 
 /// Linear interpolation of key rows over `frames` frames; constant before the first and after
-/// the last key. `keys` are (frame, row) pairs and need not be sorted.
-pub fn interpolate_keys(keys: &[(usize, &[f32])], frames: usize) -> Vec<f32> {
-    let mut sorted: Vec<(usize, &[f32])> = keys.to_vec();
-    sorted.sort_by_key(|k| k.0);
+/// the last key. `keys` are (frame, row) pairs, need not be sorted, and may lie outside the
+/// window (a key past the end still steers the frames before it).
+pub fn interpolate_keys(keys: &[(f64, &[f32])], frames: usize) -> Vec<f32> {
+    let mut sorted: Vec<(f64, &[f32])> = keys.to_vec();
+    sorted.sort_by(|a, b| a.0.total_cmp(&b.0));
     let mut out = vec![0.0f32; frames * FEATURE_DIM];
     if sorted.is_empty() {
         return out;
     }
     for f in 0..frames {
+        let ff = f as f64;
         let row = &mut out[f * FEATURE_DIM..(f + 1) * FEATURE_DIM];
-        let next = sorted.iter().position(|k| k.0 >= f);
-        match next {
+        match sorted.iter().position(|k| k.0 >= ff) {
             Some(0) => row.copy_from_slice(sorted[0].1),
             None => row.copy_from_slice(sorted[sorted.len() - 1].1),
             Some(n) => {
                 let (fa, a) = sorted[n - 1];
                 let (fb, b) = sorted[n];
-                let w = if fb == fa { 1.0 } else { (f - fa) as f32 / (fb - fa) as f32 };
+                let w = if fb == fa { 1.0 } else { ((ff - fa) / (fb - fa)) as f32 };
                 for i in 0..FEATURE_DIM {
                     row[i] = a[i] + w * (b[i] - a[i]);
                 }

@@ -9,18 +9,28 @@
 //! - [`blocking`]: key-frame and posed-joint extraction from blocking files.
 //! - [`sidecar`]: the optional `shot.toml` beside a blocking file.
 //! - [`dataset`]: mocap folders -> cached training windows, splits, batches.
+//! - [`detail`]: a user's blocking file -> detailed BVH on its own rig + report (long shots too).
 //! - [`model`]: the denoiser network (candle).
 //! - [`diffusion`]: noise schedule and sampler steps.
 //! - [`train`]: the training loop, checkpoints and resume.
+//! - [`refine`]: sampling a window: constraint refinement and the method dispatch.
+//! - [`baselines`]: output blending, soft masks, guidance and imputation baselines.
 //! - [`render`]: joint-position strip PNGs.
+//! - [`metrics`]: foot skating, jitter, key error, foot height / speed, Fréchet distance (FID).
+//! - [`encoder`]: the motion feature encoder FID is computed in (trained on the training split).
 
+pub mod baselines;
 pub mod blocking;
 pub mod bvh;
 pub mod dataset;
+pub mod detail;
 pub mod diffusion;
+pub mod encoder;
 pub mod features;
 pub mod kinematics;
+pub mod metrics;
 pub mod model;
+pub mod refine;
 pub mod render;
 pub mod retarget;
 pub mod sidecar;

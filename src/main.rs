@@ -7,7 +7,9 @@ use anyhow::{Context, Result};
 use clap::{Parser, Subcommand};
 
 use unblock::bvh::Bvh;
-use unblock::retarget::{BindPose, RigMapping, RigOverrides};
+use unblock::detail::{DetailOptions, Prior, Shot};
+use unblock::refine::{MethodParams, SamplerConfig, SamplerKind};
+use unblock::retarget::RigMapping;
 use unblock::sidecar::Sidecar;
 
 #[derive(Parser)]
@@ -75,6 +77,62 @@ enum Command {
         #[arg(long, default_value = ".cache")]
         cache: PathBuf,
     },
+    /// Detail a blocking file into natural motion on the same skeleton (writes FILE.detailed.bvh
+    /// and FILE.detailed.report.json beside it unless --out is given).
+    Detail {
+        file: PathBuf,
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// refine | no-tolerance | blend | softmask | guidance | inbetween (default: sidecar's, else refine).
+        #[arg(long)]
+        method: Option<String>,
+        /// The same tolerance c on every joint of every key (else the sidecar's per-joint values).
+        #[arg(long)]
+        tolerance: Option<f32>,
+        #[arg(long)]
+        seed: Option<u64>,
+        /// Write K variations out.1.bvh ... out.K.bvh (seeds seed, seed+1, ...).
+        #[arg(long, default_value_t = 1)]
+        samples: usize,
+        /// ddim (fast, default) | ddpm (the paper's 1000 steps).
+        #[arg(long)]
+        sampler: Option<String>,
+        /// Denoising steps (ddim).
+        #[arg(long)]
+        steps: Option<usize>,
+        /// Refinement interval N in steps.
+        #[arg(long)]
+        refine_every: Option<usize>,
+        /// Blend refined keys into the current X (the paper's literal form) instead of the authored key.
+        #[arg(long)]
+        running: bool,
+        /// Guidance weight w (method guidance).
+        #[arg(long)]
+        weight: Option<f32>,
+        /// Soft-mask half width in seconds (method softmask).
+        #[arg(long)]
+        width: Option<f32>,
+        /// Skip lifting refined keys out of the ground.
+        #[arg(long)]
+        no_ground_fix: bool,
+        /// Model folder (default: models/default).
+        #[arg(long)]
+        model: Option<PathBuf>,
+    },
+    /// Write unconditioned 3 s samples of the motion prior U on the template rig (30 fps).
+    Sample {
+        #[arg(long)]
+        out: PathBuf,
+        #[arg(long, default_value_t = 4)]
+        count: usize,
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        #[arg(long)]
+        model: Option<PathBuf>,
+        /// Also draw a strip PNG of the samples.
+        #[arg(long)]
+        png: bool,
+    },
     /// Load the mocap folder onto the canonical body, cache it and print the split.
     Dataset {
         /// Mocap folder (default: $UNBLOCK_MOCAP or ../shared/mocap).
@@ -95,6 +153,11 @@ fn main() -> ExitCode {
         Command::Train { data, out, steps, resume, stop_after, batch, lr, seed, size, checkpoint_every, cache } => {
             train(&data_dir(data), &cache, &out, steps, resume, stop_after, batch, lr, seed, &size, checkpoint_every)
         }
+        Command::Detail { file, out, method, tolerance, seed, samples, sampler, steps, refine_every, running, weight, width, no_ground_fix, model } => {
+            let args = DetailArgs { out, method, tolerance, seed, samples, sampler, steps, refine_every, running, weight, width, no_ground_fix, model };
+            detail(&file, args)
+        }
+        Command::Sample { out, count, seed, model, png } => sample(&out, count, seed, model, png),
         Command::Dataset { data, cache } => dataset(&data_dir(data), &cache),
     };
     match result {
@@ -112,31 +175,8 @@ fn data_dir(arg: Option<PathBuf>) -> PathBuf {
 
 /// Loads a user file, its sidecar and its rig mapping.
 fn open_shot(file: &Path) -> Result<(Bvh, Option<Sidecar>, RigMapping)> {
-    let bvh = Bvh::load(file)?;
-    let sidecar = Sidecar::load_beside(file, &bvh.joint_names(), bvh.num_frames())?;
-    let overrides = match &sidecar {
-        Some(s) => RigOverrides {
-            map: s.rig.map.clone(),
-            up: s.rig.up.map(|u| format!("{u:?}").to_lowercase()),
-            cm_per_unit: s.rig.unit.map(|u| u.cm_per_unit()),
-        },
-        None => RigOverrides::default(),
-    };
-    for canon in overrides.map.values() {
-        if unblock::skeleton::index_of(canon).is_none() {
-            let s = sidecar.as_ref().unwrap();
-            let user = overrides.map.iter().find(|(_, c)| *c == canon).map(|(u, _)| u.clone()).unwrap_or_default();
-            return Err(s
-                .rig_map_error(&user, format!("'{canon}' is not a canonical joint ({})", unblock::skeleton::names().join(", ")))
-                .into());
-        }
-    }
-    let bind = match sidecar.as_ref().and_then(|s| s.rig.bind_frame) {
-        Some(f) => BindPose::Frame(f),
-        None => BindPose::Auto,
-    };
-    let mapping = RigMapping::new(&bvh, &bind, &overrides, file)?;
-    Ok((bvh, sidecar, mapping))
+    let shot = Shot::open(file)?;
+    Ok((shot.bvh, shot.sidecar, shot.mapping))
 }
 
 fn inspect(file: &Path) -> Result<()> {
@@ -257,5 +297,118 @@ fn train(
         "trained {} steps in {:.0} s: train loss {:.4}, test loss {:.4}, {} parameters",
         summary.steps, summary.wall_s, summary.final_train_loss, summary.final_test_loss, summary.params
     );
+    Ok(())
+}
+
+struct DetailArgs {
+    out: Option<PathBuf>,
+    method: Option<String>,
+    tolerance: Option<f32>,
+    seed: Option<u64>,
+    samples: usize,
+    sampler: Option<String>,
+    steps: Option<usize>,
+    refine_every: Option<usize>,
+    running: bool,
+    weight: Option<f32>,
+    width: Option<f32>,
+    no_ground_fix: bool,
+    model: Option<PathBuf>,
+}
+
+fn load_prior(model: Option<PathBuf>) -> Result<Prior> {
+    let dir = match model {
+        Some(m) => m,
+        None => Prior::find_default()?,
+    };
+    Prior::load(&dir)
+}
+
+/// Command line over sidecar over defaults.
+fn detail_options(shot: &Shot, a: &DetailArgs) -> Result<DetailOptions> {
+    use unblock::sidecar::{Method, SamplerKind as SideKind};
+    let defaults = Sidecar::default();
+    let side = shot.sidecar.as_ref().unwrap_or(&defaults);
+    let method = match &a.method {
+        Some(m) => m.parse::<Method>().map_err(|e| anyhow::anyhow!("--method: {e}"))?,
+        None => side.method,
+    };
+    let kind = match &a.sampler {
+        Some(k) => k.parse::<SideKind>().map_err(|e| anyhow::anyhow!("--sampler: {e}"))?,
+        None => side.sampler.kind,
+    };
+    let (kind, mut base) = match kind {
+        SideKind::Ddim => (SamplerKind::Ddim, SamplerConfig::fast()),
+        SideKind::Ddpm => (SamplerKind::Ddpm, SamplerConfig::paper()),
+    };
+    base.kind = kind;
+    let sidecar_sampler = shot.sidecar.as_ref().map(|s| &s.sampler);
+    base.steps = a.steps.or(sidecar_sampler.map(|s| s.steps)).unwrap_or(base.steps);
+    base.refine_every = a.refine_every.or(sidecar_sampler.map(|s| s.refine_every)).unwrap_or(base.refine_every);
+    anyhow::ensure!(base.steps >= 1 && base.refine_every >= 1, "--steps and --refine-every must be at least 1");
+    base.ground_fix = !a.no_ground_fix;
+    let width_s = a.width.unwrap_or(side.sampler.softmask_width);
+    let method = match method {
+        Method::Refine => MethodParams::Refine { running: a.running },
+        Method::NoTolerance => MethodParams::NoTolerance,
+        Method::Blend => MethodParams::Blend,
+        Method::SoftMask => MethodParams::SoftMask { width_frames: width_s * unblock::dataset::MODEL_FPS as f32 },
+        Method::Guidance => MethodParams::Guidance { w: a.weight.unwrap_or(side.sampler.guidance_weight) },
+        Method::Inbetween => MethodParams::Inbetween,
+    };
+    if let Some(c) = a.tolerance {
+        anyhow::ensure!((0.0..=1.0).contains(&c), "--tolerance must be in [0, 1], got {c}");
+    }
+    Ok(DetailOptions { method, sampler: base, tolerance: a.tolerance, seed: a.seed.or(side.seed).unwrap_or(0) })
+}
+
+fn detail(file: &Path, a: DetailArgs) -> Result<()> {
+    let shot = Shot::open(file)?;
+    let opts = detail_options(&shot, &a)?;
+    let outs = unblock::detail::output_paths(file, a.out.as_deref(), a.samples.max(1))?;
+    let prior = load_prior(a.model.clone())?;
+    for (i, out) in outs.iter().enumerate() {
+        let mut o = opts.clone();
+        o.seed = opts.seed + i as u64;
+        let mut done = unblock::detail::detail(&prior, &shot, &o)?;
+        done.report.output = out.display().to_string();
+        done.bvh.save(out)?;
+        let report = unblock::detail::report_path(out);
+        unblock::bvh::write_atomic(&report, serde_json::to_string_pretty(&done.report)?.as_bytes())?;
+        println!("wrote {} ({:.2} s, {} keys)", out.display(), done.report.timing.total_s, done.report.keys.len());
+        for k in &done.report.keys {
+            println!("  key {:>5} -> {:>5} ({:+} frames), key error {:.3} m", k.authored_frame, k.detailed_frame, k.shift_frames, k.key_error_m);
+        }
+        println!("  foot skate {:.4}, jitter {:.2} m/s^3, report {}", done.report.metrics.foot_skate, done.report.metrics.jitter, report.display());
+    }
+    Ok(())
+}
+
+fn sample(out: &Path, count: usize, seed: u64, model: Option<PathBuf>, png: bool) -> Result<()> {
+    use rand::SeedableRng;
+    let prior = load_prior(model)?;
+    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    let window = prior.model.config().window_len;
+    let mut figures = Vec::new();
+    for i in 0..count {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed + i as u64);
+        let problem = unblock::refine::WindowProblem { valid: window, keys: vec![], carried: vec![] };
+        let s = unblock::refine::sample_window(&prior.model, &prior.schedule, &prior.normalizer, &problem, MethodParams::Prior, &SamplerConfig::fast(), &mut rng)?;
+        let motion = unblock::features::from_features(&s.features, unblock::dataset::MODEL_FPS, [0.0, 0.0]);
+        let frames = ((window - 1) as f64 * 30.0 / unblock::dataset::MODEL_FPS).round() as usize + 1;
+        let at30 = unblock::features::resample_to(&motion, 30.0, frames);
+        let template = unblock::skeleton::template_bvh(1, 30.0);
+        let mapping = RigMapping::new(&template, &unblock::retarget::BindPose::Zero, &Default::default(), Path::new("template"))?;
+        let bvh = mapping.from_canonical(&template, &at30);
+        let path = out.join(format!("sample_{i}.bvh"));
+        bvh.save(&path)?;
+        println!("wrote {}", path.display());
+        figures.push(unblock::render::Figure::canonical(&format!("sample {i} (seed {})", seed + i as u64), &motion));
+    }
+    if png {
+        let p = out.join("samples.png");
+        unblock::render::strip_png(&figures, 10, &p)?;
+        println!("wrote {}", p.display());
+    }
     Ok(())
 }

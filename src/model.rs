@@ -98,10 +98,17 @@ impl ModelConfig {
             bail!("model config has a zero size: {self:?}");
         }
         if self.heads == 0 || self.d_model % self.heads != 0 {
-            bail!("d_model {} must be a multiple of heads {}", self.d_model, self.heads);
+            bail!(
+                "d_model {} must be a multiple of heads {}",
+                self.d_model,
+                self.heads
+            );
         }
         if self.d_model % 2 != 0 {
-            bail!("d_model {} must be even (sinusoidal time embedding)", self.d_model);
+            bail!(
+                "d_model {} must be even (sinusoidal time embedding)",
+                self.d_model
+            );
         }
         Ok(())
     }
@@ -199,7 +206,9 @@ impl EncoderLayer {
             .reshape((b, f, d))?;
         let x = (x + self.out.forward(&ctx)?)?;
         let h = self.norm2.forward(&x)?;
-        let h = self.ff2.forward(&self.activation.apply(&self.ff1.forward(&h)?)?)?;
+        let h = self
+            .ff2
+            .forward(&self.activation.apply(&self.ff1.forward(&h)?)?)?;
         x + h
     }
 }
@@ -235,7 +244,10 @@ impl ParamRecorder<'_> {
         let w = self.get(
             &format!("{name}.weight"),
             (out, inp),
-            Init::Uniform { lo: -bound, up: bound },
+            Init::Uniform {
+                lo: -bound,
+                up: bound,
+            },
         )?;
         let b = self.get(&format!("{name}.bias"), out, Init::Const(0.0))?;
         Ok(Linear::new(w, Some(b)))
@@ -256,7 +268,6 @@ pub struct Denoiser {
     final_norm: Norm,
     output: Linear,
     params: Vec<(String, Tensor)>,
-    single_thread_tokens: usize,
     /// Normalisation and schedule settings saved beside the weights.
     pub meta: ModelMeta,
 }
@@ -265,9 +276,20 @@ impl Denoiser {
     /// Builds the network from `vb` (a `VarMap` for training, safetensors for inference).
     pub fn new(vb: VarBuilder, cfg: &ModelConfig) -> anyhow::Result<Self> {
         cfg.validate()?;
-        let mut rec = ParamRecorder { vb, params: Vec::new() };
+        tune_matmul_threading();
+        let mut rec = ParamRecorder {
+            vb,
+            params: Vec::new(),
+        };
         let (d, fd, f) = (cfg.d_model, cfg.feature_dim, cfg.window_len);
-        let null_cond = rec.get("null_cond", (f, fd), Init::Randn { mean: 0.0, stdev: 0.02 })?;
+        let null_cond = rec.get(
+            "null_cond",
+            (f, fd),
+            Init::Randn {
+                mean: 0.0,
+                stdev: 0.02,
+            },
+        )?;
         let input = rec.linear("input", 2 * fd, d)?;
         // Starts as the sinusoid table in `fresh` (VarBuilder hints cannot express it).
         let pos = rec.get("pos", (f, d), Init::Const(0.0))?;
@@ -289,7 +311,6 @@ impl Denoiser {
             final_norm,
             output,
             params: rec.params,
-            single_thread_tokens: DEFAULT_SINGLE_THREAD_TOKENS,
             meta: ModelMeta::default(),
         })
     }
@@ -313,7 +334,12 @@ impl Denoiser {
             } else if name == "pos" {
                 Some(sinusoid_table(dims[0], dims[1]))
             } else if name == "null_cond" {
-                Some(crate::diffusion::randn_vec(&mut rng, n).iter().map(|v| v * 0.02).collect())
+                Some(
+                    crate::diffusion::randn_vec(&mut rng, n)
+                        .iter()
+                        .map(|v| v * 0.02)
+                        .collect(),
+                )
             } else {
                 None // constants (norm gain/shift, biases) are already fixed
             };
@@ -368,29 +394,6 @@ impl Denoiser {
         cond_keep: &Tensor,
         mask: Option<&Tensor>,
     ) -> candle_core::Result<Tensor> {
-        let (b, f, _) = x_t.dims3()?;
-        if b * f <= self.single_thread_tokens {
-            small_pool().install(|| self.forward_inner(x_t, t, cond, cond_keep, mask))
-        } else {
-            self.forward_inner(x_t, t, cond, cond_keep, mask)
-        }
-    }
-
-    /// Forwards over at most this many tokens (batch x frames) run on a private
-    /// one-thread pool: at this size gemm's 2-way rayon split costs more than it saves
-    /// (batch-1 forward measured 8.4 ms on 2 threads vs 1.9 ms on one). Set 0 to disable.
-    pub fn set_single_thread_tokens(&mut self, tokens: usize) {
-        self.single_thread_tokens = tokens;
-    }
-
-    fn forward_inner(
-        &self,
-        x_t: &Tensor,
-        t: &Tensor,
-        cond: Option<&Tensor>,
-        cond_keep: &Tensor,
-        mask: Option<&Tensor>,
-    ) -> candle_core::Result<Tensor> {
         let (b, f, fd) = x_t.dims3()?;
         if fd != self.cfg.feature_dim || f > self.cfg.window_len {
             candle_core::bail!(
@@ -414,7 +417,11 @@ impl Denoiser {
         let pos = self.pos.narrow(0, 0, f)?.unsqueeze(0)?;
         // Timestep is added to every token rather than given as an extra token: same
         // effect for this size, and avoids a concat/narrow pair and a 61st attention row.
-        let mut h = self.input.forward(&inp)?.broadcast_add(&pos)?.broadcast_add(&temb)?;
+        let mut h = self
+            .input
+            .forward(&inp)?
+            .broadcast_add(&pos)?
+            .broadcast_add(&temb)?;
         let key_bias = match mask {
             None => None,
             Some(m) => Some(((m.to_dtype(DType::F32)? - 1.0)? * 1e9)?.reshape((b, 1, 1, f))?),
@@ -464,7 +471,9 @@ impl Denoiser {
             schedule: self.meta.schedule.clone(),
         };
         let json = serde_json::to_string_pretty(&saved)?;
-        write_atomic(&dir.join(CONFIG_FILE), |tmp| Ok(std::fs::write(tmp, &json)?))?;
+        write_atomic(&dir.join(CONFIG_FILE), |tmp| {
+            Ok(std::fs::write(tmp, &json)?)
+        })?;
         Ok(())
     }
 
@@ -474,8 +483,8 @@ impl Denoiser {
         let path = dir.join(MODEL_FILE);
         let data = std::fs::read(&path).with_context(|| format!("reading {}", path.display()))?;
         let vb = VarBuilder::from_buffered_safetensors(data, DType::F32, &Device::Cpu)?;
-        let mut model =
-            Denoiser::new(vb, &saved.model).with_context(|| format!("loading {}", path.display()))?;
+        let mut model = Denoiser::new(vb, &saved.model)
+            .with_context(|| format!("loading {}", path.display()))?;
         model.meta = ModelMeta {
             norm_mean: saved.norm_mean,
             norm_std: saved.norm_std,
@@ -485,20 +494,20 @@ impl Denoiser {
     }
 }
 
-/// Default for [`Denoiser::set_single_thread_tokens`].
-pub const DEFAULT_SINGLE_THREAD_TOKENS: usize = 240;
+/// Matmuls with fewer multiply-adds per block than this run on one thread.
+///
+/// candle hands every matmul to gemm with 2-way rayon parallelism; gemm's own default
+/// threshold (48*48*256) splits even batch-1 matmuls (60 x 384 x 128), and the thread
+/// hand-off costs more than the split saves (batch-1 forward, interleaved A/B on the
+/// 2-core box: 2.68 ms with gemm's default, 2.48 ms with this; RAYON_NUM_THREADS=1, which
+/// makes candle skip rayon entirely, gives 1.97 ms). 16M keeps batches up to ~4 windows
+/// serial while batch-64 training matmuls (~190M) stay parallel.
+pub const MATMUL_THREADING_THRESHOLD: usize = 16 << 20;
 
-/// A one-thread rayon pool: gemm parallelises through whatever pool it runs in, so
-/// installing a forward here makes its matmuls serial without touching global state.
-fn small_pool() -> &'static rayon::ThreadPool {
-    static POOL: std::sync::OnceLock<rayon::ThreadPool> = std::sync::OnceLock::new();
-    POOL.get_or_init(|| {
-        rayon::ThreadPoolBuilder::new()
-            .num_threads(1)
-            .thread_name(|_| "unblock-small-forward".into())
-            .build()
-            .expect("building a one-thread pool")
-    })
+/// Applies [`MATMUL_THREADING_THRESHOLD`] (process-wide, idempotent, results unchanged:
+/// gemm splits output blocks, never the reduction). Called by [`Denoiser::new`].
+pub fn tune_matmul_threading() {
+    gemm::set_threading_threshold(MATMUL_THREADING_THRESHOLD);
 }
 
 /// Reads `dir/config.json`.
@@ -561,7 +570,10 @@ pub fn write_atomic(
     write: impl FnOnce(&Path) -> anyhow::Result<()>,
 ) -> anyhow::Result<()> {
     let dir = path.parent().unwrap_or_else(|| Path::new("."));
-    let name = path.file_name().context("path has no file name")?.to_string_lossy();
+    let name = path
+        .file_name()
+        .context("path has no file name")?
+        .to_string_lossy();
     let tmp = dir.join(format!(".{name}.tmp{}", std::process::id()));
     write(&tmp).with_context(|| format!("writing {}", tmp.display()))?;
     std::fs::rename(&tmp, path).with_context(|| format!("renaming onto {}", path.display()))?;

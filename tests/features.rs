@@ -98,7 +98,7 @@ fn resampling_keeps_duration_and_end_poses() {
 fn key_interpolation_is_linear_and_held_at_the_ends() {
     let a = vec![0.0f32; FEATURE_DIM];
     let b = vec![1.0f32; FEATURE_DIM];
-    let x = features::interpolate_keys(&[(8, &b[..]), (4, &a[..])], 12);
+    let x = features::interpolate_keys(&[(8.0, &b[..]), (4.0, &a[..])], 12);
     let at = |f: usize| x[f * FEATURE_DIM];
     assert_eq!(at(0), 0.0);
     assert_eq!(at(4), 0.0);

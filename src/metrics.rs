@@ -1,0 +1,419 @@
+//! Evaluation metrics on canonical motion: foot skating, jitter, key-pose error, sanity numbers
+//! (foot height, joint speed) and the Fréchet distance (FID) between two sets of feature vectors,
+//! with a bootstrap interval.
+//!
+//! Units: [`CanonicalMotion`] positions are centimetres; every metric here converts to metres
+//! first, so distances are metres and speeds m/s, at the motion's own `fps`.
+//!
+//! Foot points: for each foot (`lFoot`, `rFoot`) the ankle joint and its End Site (the toe).
+//! Floor: the 5th percentile, over all frames and both feet, of the foot's lowest point (the
+//! lower of ankle and toe) — robust to a few glitched frames, unlike the minimum, and still
+//! right for clips where a foot is in the air most of the time (the other foot holds the floor).
+
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+use crate::kinematics::{Mat3, Vec3};
+use crate::retarget::CanonicalMotion;
+use crate::skeleton::{index_of, CANONICAL, NUM_JOINTS};
+
+/// Height (metres above the estimated floor) below which a foot point counts as touching.
+pub const CONTACT_HEIGHT_M: f64 = 0.05;
+/// Horizontal speed (m/s) above which a touching foot counts as sliding.
+pub const SKATE_SPEED_MS: f64 = 0.5;
+/// Frames of the centred moving average applied to foot speed before the skate threshold.
+pub const SKATE_SMOOTH_FRAMES: usize = 5;
+/// Percentile of the lowest foot point over the clip taken as the floor height.
+pub const FLOOR_PERCENTILE: f64 = 5.0;
+
+const CM: f64 = 0.01;
+
+fn to_m(p: Vec3) -> Vec3 {
+    [p[0] * CM, p[1] * CM, p[2] * CM]
+}
+
+/// Index in `world_points` of each joint's End Site.
+fn end_site_point(joint: usize) -> usize {
+    let before = CANONICAL[..joint].iter().filter(|c| c.end_site.is_some()).count();
+    NUM_JOINTS + before
+}
+
+/// Per foot ([left, right]) and frame: ankle and toe positions in metres.
+fn foot_points(m: &CanonicalMotion) -> [Vec<[Vec3; 2]>; 2] {
+    let feet = [index_of("lFoot").unwrap(), index_of("rFoot").unwrap()];
+    let mut out = [Vec::with_capacity(m.len()), Vec::with_capacity(m.len())];
+    for f in 0..m.len() {
+        let pts = m.world_points(f);
+        for (k, &j) in feet.iter().enumerate() {
+            out[k].push([to_m(pts[j]), to_m(pts[end_site_point(j)])]);
+        }
+    }
+    out
+}
+
+/// Height of the lower of ankle and toe, and which of the two it is (0 ankle, 1 toe).
+fn lowest(p: &[Vec3; 2]) -> (f64, usize) {
+    if p[1][1] < p[0][1] {
+        (p[1][1], 1)
+    } else {
+        (p[0][1], 0)
+    }
+}
+
+/// Linear-interpolated percentile (`q` in 0..=100) of unsorted values; NaN when empty.
+pub fn percentile(values: &[f64], q: f64) -> f64 {
+    if values.is_empty() {
+        return f64::NAN;
+    }
+    let mut v = values.to_vec();
+    v.sort_by(|a, b| a.total_cmp(b));
+    let pos = (q / 100.0).clamp(0.0, 1.0) * (v.len() - 1) as f64;
+    let i = pos.floor() as usize;
+    let k = (i + 1).min(v.len() - 1);
+    v[i] + (pos - i as f64) * (v[k] - v[i])
+}
+
+fn floor_of(points: &[Vec<[Vec3; 2]>; 2]) -> f64 {
+    let heights: Vec<f64> = points.iter().flat_map(|foot| foot.iter().map(|p| lowest(p).0)).collect();
+    percentile(&heights, FLOOR_PERCENTILE)
+}
+
+/// Estimated floor height of a clip, metres: the [`FLOOR_PERCENTILE`]th percentile over all
+/// frames and both feet of the foot's lowest point (min height of ankle and toe). NaN when empty.
+pub fn floor_height(m: &CanonicalMotion) -> f64 {
+    floor_of(&foot_points(m))
+}
+
+/// Centred moving average over `width` samples (truncated at the ends).
+fn moving_average(x: &[f64], width: usize) -> Vec<f64> {
+    let h = width / 2;
+    (0..x.len())
+        .map(|i| {
+            let lo = i.saturating_sub(h);
+            let hi = (i + h).min(x.len() - 1);
+            x[lo..=hi].iter().sum::<f64>() / (hi - lo + 1) as f64
+        })
+        .collect()
+}
+
+/// Foot skating ratio (dimensionless, 0..1), as GMD / CondMDI define it.
+///
+/// Per foot and frame pair (f, f+1), with `h(f)` = height of the foot's lowest point (the lower
+/// of ankle and toe) above the floor ([`floor_height`]):
+/// - contact: `h(f) < 5 cm` and `h(f+1) < 5 cm` ([`CONTACT_HEIGHT_M`]);
+/// - speed: horizontal (x, z) distance travelled from f to f+1 by the point that is lowest at f,
+///   times fps (m/s), then a centred 5-frame moving average over f ([`SKATE_SMOOTH_FRAMES`]);
+/// - skating: contact and smoothed speed > 0.5 m/s ([`SKATE_SPEED_MS`]; 2.5 cm per frame at 20 fps).
+///
+/// Returns skating foot-frame pairs / all foot-frame pairs (`2 (N - 1)`); 0 for clips under 2 frames.
+pub fn foot_skate(m: &CanonicalMotion) -> f64 {
+    let n = m.len();
+    if n < 2 {
+        return 0.0;
+    }
+    let pts = foot_points(m);
+    let floor = floor_of(&pts);
+    let mut skating = 0usize;
+    for foot in &pts {
+        let speed: Vec<f64> = (0..n - 1)
+            .map(|f| {
+                let (_, k) = lowest(&foot[f]);
+                let (a, b) = (foot[f][k], foot[f + 1][k]);
+                ((b[0] - a[0]).powi(2) + (b[2] - a[2]).powi(2)).sqrt() * m.fps
+            })
+            .collect();
+        let smooth = moving_average(&speed, SKATE_SMOOTH_FRAMES);
+        for f in 0..n - 1 {
+            let contact = lowest(&foot[f]).0 - floor < CONTACT_HEIGHT_M && lowest(&foot[f + 1]).0 - floor < CONTACT_HEIGHT_M;
+            if contact && smooth[f] > SKATE_SPEED_MS {
+                skating += 1;
+            }
+        }
+    }
+    skating as f64 / (2 * (n - 1)) as f64
+}
+
+/// World positions of the 19 joints, metres, every frame.
+fn joint_positions_m(m: &CanonicalMotion) -> Vec<[Vec3; NUM_JOINTS]> {
+    (0..m.len()).map(|f| m.world(f).1.map(to_m)).collect()
+}
+
+/// Jitter, m/s³: mean over the 19 joints and frames f = 0..N-4 of
+/// `|| p(f+3) - 3 p(f+2) + 3 p(f+1) - p(f) || · fps³` (the third finite difference of world
+/// joint positions, i.e. jerk). 0 for clips under 4 frames.
+pub fn jitter(m: &CanonicalMotion) -> f64 {
+    let p = joint_positions_m(m);
+    if p.len() < 4 {
+        return 0.0;
+    }
+    let mut sum = 0.0;
+    for f in 0..p.len() - 3 {
+        for j in 0..NUM_JOINTS {
+            let d: f64 = (0..3)
+                .map(|a| (p[f + 3][j][a] - 3.0 * p[f + 2][j][a] + 3.0 * p[f + 1][j][a] - p[f][j][a]).powi(2))
+                .sum::<f64>()
+                .sqrt();
+            sum += d;
+        }
+    }
+    sum * m.fps.powi(3) / ((p.len() - 3) * NUM_JOINTS) as f64
+}
+
+/// Mean joint speed, m/s: mean over the 19 joints and frame pairs of `|| p(f+1) - p(f) || · fps`.
+/// 0 for clips under 2 frames.
+pub fn mean_joint_speed(m: &CanonicalMotion) -> f64 {
+    let p = joint_positions_m(m);
+    if p.len() < 2 {
+        return 0.0;
+    }
+    let mut sum = 0.0;
+    for f in 0..p.len() - 1 {
+        for j in 0..NUM_JOINTS {
+            sum += crate::kinematics::norm(crate::kinematics::sub(p[f + 1][j], p[f][j]));
+        }
+    }
+    sum * m.fps / ((p.len() - 1) * NUM_JOINTS) as f64
+}
+
+/// Foot height sanity numbers of one clip (metres).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct FootHeightStats {
+    /// Estimated floor ([`floor_height`]), absolute height in canonical world (mocap floors sit near 0).
+    pub floor_m: f64,
+    /// Mean over frames of the lower foot's lowest point above the floor (the supporting foot:
+    /// near 0 for grounded motion, large for floating motion).
+    pub mean_lowest_m: f64,
+    /// Mean over foot-frames of each foot's lowest point above the floor.
+    pub mean_foot_m: f64,
+    /// Fraction of foot-frames whose lowest point is within [`CONTACT_HEIGHT_M`] of the floor.
+    pub contact_fraction: f64,
+}
+
+/// Foot heights above the estimated floor; all NaN for an empty clip.
+pub fn foot_height_stats(m: &CanonicalMotion) -> FootHeightStats {
+    if m.is_empty() {
+        return FootHeightStats { floor_m: f64::NAN, mean_lowest_m: f64::NAN, mean_foot_m: f64::NAN, contact_fraction: f64::NAN };
+    }
+    let pts = foot_points(m);
+    let floor = floor_of(&pts);
+    let n = m.len() as f64;
+    let h = |k: usize, f: usize| lowest(&pts[k][f]).0 - floor;
+    let mean_lowest_m = (0..m.len()).map(|f| h(0, f).min(h(1, f))).sum::<f64>() / n;
+    let mean_foot_m = (0..m.len()).map(|f| h(0, f) + h(1, f)).sum::<f64>() / (2.0 * n);
+    let contacts = (0..m.len()).map(|f| (h(0, f) < CONTACT_HEIGHT_M) as usize + (h(1, f) < CONTACT_HEIGHT_M) as usize).sum::<usize>();
+    FootHeightStats { floor_m: floor, mean_lowest_m, mean_foot_m, contact_fraction: contacts as f64 / (2.0 * n) }
+}
+
+/// One authored key pose: the frame it is placed at and its local rotations (hip: world rotation).
+#[derive(Clone, Debug)]
+pub struct KeyPose {
+    pub frame: usize,
+    pub rot: [Mat3; NUM_JOINTS],
+    /// Joints the animator actually posed in this key.
+    pub posed: [bool; NUM_JOINTS],
+}
+
+/// Root-relative joint positions (joint minus hip, world orientation), metres.
+fn root_relative(p: &[Vec3; NUM_JOINTS]) -> [Vec3; NUM_JOINTS] {
+    let hip = p[0];
+    p.map(|q| to_m(crate::kinematics::sub(q, hip)))
+}
+
+/// Key-pose error, metres: L2 distance between the key's root-relative joint positions (joint
+/// minus hip, world orientation kept, so hip yaw counts; the key is posed by FK with the hip at
+/// the origin) and the output's at the key's frame. Returns (mean over the posed joints of all
+/// keys, mean over all 19 joints of all keys), each a mean over (key, joint) pairs. Keys past the
+/// end of `m` are skipped; NaN when nothing is left to average (e.g. no posed joints).
+pub fn key_error(m: &CanonicalMotion, keys: &[KeyPose]) -> (f64, f64) {
+    let (mut posed_sum, mut posed_n, mut all_sum, mut all_n) = (0.0, 0usize, 0.0, 0usize);
+    for key in keys.iter().filter(|k| k.frame < m.len()) {
+        let pose = CanonicalMotion { fps: m.fps, rot: vec![key.rot], root: vec![[0.0; 3]] };
+        let want = root_relative(&pose.world(0).1);
+        let got = root_relative(&m.world(key.frame).1);
+        for j in 0..NUM_JOINTS {
+            let d = crate::kinematics::norm(crate::kinematics::sub(want[j], got[j]));
+            all_sum += d;
+            all_n += 1;
+            if key.posed[j] {
+                posed_sum += d;
+                posed_n += 1;
+            }
+        }
+    }
+    let mean = |s: f64, n: usize| if n == 0 { f64::NAN } else { s / n as f64 };
+    (mean(posed_sum, posed_n), mean(all_sum, all_n))
+}
+
+// ---------------------------------------------------------------------------------------------
+// Fréchet distance
+
+/// Square matrix, row-major rows.
+pub type Matrix = Vec<Vec<f64>>;
+
+/// Mean and unbiased covariance (divisor n - 1, or 1 for a single sample) of row vectors.
+pub fn mean_cov(x: &[Vec<f64>]) -> (Vec<f64>, Matrix) {
+    let d = x.first().map_or(0, |r| r.len());
+    let n = x.len();
+    let mut mu = vec![0.0; d];
+    for r in x {
+        assert_eq!(r.len(), d, "feature vectors of different lengths");
+        for (m, v) in mu.iter_mut().zip(r) {
+            *m += v;
+        }
+    }
+    for m in &mut mu {
+        *m /= n.max(1) as f64;
+    }
+    let mut cov = vec![vec![0.0; d]; d];
+    for r in x {
+        let c: Vec<f64> = r.iter().zip(&mu).map(|(v, m)| v - m).collect();
+        for i in 0..d {
+            for j in i..d {
+                cov[i][j] += c[i] * c[j];
+            }
+        }
+    }
+    let div = (n.max(2) - 1) as f64;
+    for i in 0..d {
+        for j in i..d {
+            cov[i][j] /= div;
+            cov[j][i] = cov[i][j];
+        }
+    }
+    (mu, cov)
+}
+
+/// Eigen-decomposition of a symmetric matrix by cyclic Jacobi rotations: returns eigenvalues
+/// (unsorted) and the matrix whose columns are the matching unit eigenvectors, so
+/// `a = V diag(λ) Vᵀ`. The input is symmetrised first ((a + aᵀ)/2).
+pub fn sym_eigen(a: &Matrix) -> (Vec<f64>, Matrix) {
+    let n = a.len();
+    let mut a: Matrix = (0..n).map(|i| (0..n).map(|j| 0.5 * (a[i][j] + a[j][i])).collect()).collect();
+    let mut v: Matrix = (0..n).map(|i| (0..n).map(|j| if i == j { 1.0 } else { 0.0 }).collect()).collect();
+    let total: f64 = a.iter().flatten().map(|x| x * x).sum();
+    for _sweep in 0..100 {
+        let off: f64 = (0..n).flat_map(|i| (i + 1..n).map(move |j| (i, j))).map(|(i, j)| a[i][j] * a[i][j]).sum();
+        if off <= 1e-30 * total || off == 0.0 {
+            break;
+        }
+        for p in 0..n {
+            for q in p + 1..n {
+                let apq = a[p][q];
+                if apq == 0.0 || apq.abs() < 1e-300 {
+                    continue;
+                }
+                let theta = (a[q][q] - a[p][p]) / (2.0 * apq);
+                let t = if theta >= 0.0 { 1.0 } else { -1.0 } / (theta.abs() + (theta * theta + 1.0).sqrt());
+                let c = 1.0 / (t * t + 1.0).sqrt();
+                let s = t * c;
+                // A <- Jᵀ A J with J the (p, q) rotation [[c, s], [-s, c]].
+                for row in a.iter_mut() {
+                    let (akp, akq) = (row[p], row[q]);
+                    row[p] = c * akp - s * akq;
+                    row[q] = s * akp + c * akq;
+                }
+                for k in 0..n {
+                    let (apk, aqk) = (a[p][k], a[q][k]);
+                    a[p][k] = c * apk - s * aqk;
+                    a[q][k] = s * apk + c * aqk;
+                }
+                for row in v.iter_mut() {
+                    let (vkp, vkq) = (row[p], row[q]);
+                    row[p] = c * vkp - s * vkq;
+                    row[q] = s * vkp + c * vkq;
+                }
+            }
+        }
+    }
+    ((0..n).map(|i| a[i][i]).collect(), v)
+}
+
+fn mat_mul_n(a: &Matrix, b: &Matrix) -> Matrix {
+    let n = a.len();
+    let m = b.first().map_or(0, |r| r.len());
+    let mut out = vec![vec![0.0; m]; n];
+    for i in 0..n {
+        for (k, aik) in a[i].iter().enumerate() {
+            if *aik == 0.0 {
+                continue;
+            }
+            for j in 0..m {
+                out[i][j] += aik * b[k][j];
+            }
+        }
+    }
+    out
+}
+
+/// Square root of a symmetric positive semi-definite matrix via [`sym_eigen`]:
+/// `V diag(sqrt(max(λ, 0))) Vᵀ` (negative round-off eigenvalues clamp to 0).
+pub fn sqrt_psd(a: &Matrix) -> Matrix {
+    let (l, v) = sym_eigen(a);
+    let n = a.len();
+    let mut out = vec![vec![0.0; n]; n];
+    for k in 0..n {
+        let s = l[k].max(0.0).sqrt();
+        if s == 0.0 {
+            continue;
+        }
+        for i in 0..n {
+            let vik = v[i][k] * s;
+            for j in 0..n {
+                out[i][j] += vik * v[j][k];
+            }
+        }
+    }
+    out
+}
+
+/// `Tr((Ca Cb)^{1/2})` for PSD `Ca`, `Cb`, computed as `Σ sqrt(eig(√Ca Cb √Ca))`: the matrix
+/// `√Ca Cb √Ca` is symmetric PSD and similar to `Ca Cb`, so this avoids non-symmetric square roots.
+pub fn trace_sqrt_product(ca: &Matrix, cb: &Matrix) -> f64 {
+    let s = sqrt_psd(ca);
+    let m = mat_mul_n(&mat_mul_n(&s, cb), &s);
+    sym_eigen(&m).0.iter().map(|l| l.max(0.0).sqrt()).sum()
+}
+
+/// Fréchet distance between Gaussians fitted to two sets of feature vectors (FID when the
+/// features come from [`crate::encoder`]): `||μa - μb||² + Tr(Ca + Cb - 2 (Ca Cb)^{1/2})`, in
+/// squared feature units, with unbiased covariances. Clamped at 0 against round-off.
+pub fn frechet_distance(a: &[Vec<f64>], b: &[Vec<f64>]) -> f64 {
+    let (ma, ca) = mean_cov(a);
+    let (mb, cb) = mean_cov(b);
+    assert_eq!(ma.len(), mb.len(), "feature sets of different dimension");
+    let dmu: f64 = ma.iter().zip(&mb).map(|(x, y)| (x - y).powi(2)).sum();
+    let tr: f64 = (0..ca.len()).map(|i| ca[i][i] + cb[i][i]).sum();
+    (dmu + tr - 2.0 * trace_sqrt_product(&ca, &cb)).max(0.0)
+}
+
+/// A FID value with its bootstrap interval.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct FidEstimate {
+    /// FID of the full sets.
+    pub fid: f64,
+    /// 2.5th and 97.5th percentiles of the bootstrap FIDs (a 95% percentile interval).
+    pub lo: f64,
+    pub hi: f64,
+}
+
+/// FID of `gen` against `real` with a 95% percentile bootstrap interval over `reps` resamples;
+/// every resample draws both sets with replacement at their own sizes, from a ChaCha8 rng seeded
+/// with `seed`. `reps == 0` gives lo = hi = fid. Bootstrap FIDs tend to sit above `fid` (a
+/// resample holds only ~63% distinct samples, which inflates FID's finite-sample bias), so the
+/// interval need not contain `fid`.
+pub fn bootstrap_fid(gen: &[Vec<f64>], real: &[Vec<f64>], reps: usize, seed: u64) -> FidEstimate {
+    let fid = frechet_distance(gen, real);
+    if reps == 0 || gen.is_empty() || real.is_empty() {
+        return FidEstimate { fid, lo: fid, hi: fid };
+    }
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let draw = |x: &[Vec<f64>], rng: &mut ChaCha8Rng| -> Vec<Vec<f64>> { (0..x.len()).map(|_| x[rng.gen_range(0..x.len())].clone()).collect() };
+    let fids: Vec<f64> = (0..reps)
+        .map(|_| {
+            let g = draw(gen, &mut rng);
+            let r = draw(real, &mut rng);
+            frechet_distance(&g, &r)
+        })
+        .collect();
+    FidEstimate { fid, lo: percentile(&fids, 2.5), hi: percentile(&fids, 97.5) }
+}

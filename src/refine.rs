@@ -1,0 +1,329 @@
+//! Sampling one model window, with the paper's constraint refinement and the baselines.
+//!
+//! Method (Goel et al., "Generating Detailed Character Motion from Blocking Poses", sec. 3):
+//! denoise with R conditioned on X, the linear interpolation of the key poses. Every N steps also
+//! run U on the same noisy motion; for each key k at authored frame f_k find f_k*, the frame of
+//! U's prediction within ±0.5 s most similar to the key on its posed joints, and refine the key
+//!     X_fk = C_k ⊙ K_k + (1 − C_k) ⊙ Ŷᵁ_fk*     (anchored: K_k is the key as authored)
+//! or, in the paper's literal running form, with the current X_fk in place of K_k. Optionally lift
+//! the refined key out of the ground, re-orthonormalise its 6D rotations, rebuild X by linear
+//! interpolation of the refined keys, and continue denoising R with the new X.
+//! R and U are one network (U = the learned null condition); when both run they share one batch.
+
+use anyhow::Result;
+use candle_core::{DType, Device, Tensor};
+use rand_chacha::ChaCha8Rng;
+
+use crate::baselines;
+use crate::diffusion::{self, Schedule};
+use crate::features::{self, Normalizer, FEATURE_DIM, ROOT_DIMS};
+use crate::kinematics::{mat_to_6d, sixd_to_mat};
+use crate::model::Denoiser;
+use crate::skeleton::NUM_JOINTS;
+
+/// A blocking key in window space, at the model rate.
+#[derive(Clone, Debug)]
+pub struct ModelKey {
+    /// Authored frame in the window (may lie outside it for keys that only steer the condition).
+    pub frame: i64,
+    /// The key pose as a raw (unnormalised) feature row, root relative to the window origin.
+    pub pose: Vec<f32>,
+    /// Tolerance C per canonical joint; the root translation uses the hip's.
+    pub tolerance: [f32; NUM_JOINTS],
+    pub posed: [bool; NUM_JOINTS],
+}
+
+/// One window to sample.
+#[derive(Clone, Debug)]
+pub struct WindowProblem {
+    /// Real frames (the rest, up to the model window, is padding).
+    pub valid: usize,
+    pub keys: Vec<ModelKey>,
+    /// Frames fixed by the previous window of a long shot: (frame, raw row).
+    pub carried: Vec<(usize, Vec<f32>)>,
+}
+
+/// How the keys steer sampling.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum MethodParams {
+    /// Constraint refinement; `running` blends into the current X instead of the authored key.
+    Refine { running: bool },
+    /// R alone on the blocking as authored (c = 1).
+    NoTolerance,
+    /// x̂₀ = M ⊙ Ŷᴿ + (1 − M) ⊙ Ŷᵁ with M = C on key frames, 0 elsewhere.
+    Blend,
+    /// As `Blend`, M falling linearly from C at each key to 0 at ±`width_frames`.
+    SoftMask { width_frames: f32 },
+    /// U with reconstruction guidance of weight `w` towards the keys' posed joints.
+    Guidance { w: f32 },
+    /// R with the keys' posed joints imposed at their authored frames (CondMDI-style imputation).
+    Inbetween,
+    /// U alone, no keys: samples of the motion prior.
+    Prior,
+}
+
+impl MethodParams {
+    pub fn name(&self) -> &'static str {
+        match self {
+            MethodParams::Refine { .. } => "refine",
+            MethodParams::NoTolerance => "no-tolerance",
+            MethodParams::Blend => "blend",
+            MethodParams::SoftMask { .. } => "softmask",
+            MethodParams::Guidance { .. } => "guidance",
+            MethodParams::Inbetween => "inbetween",
+            MethodParams::Prior => "prior",
+        }
+    }
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum SamplerKind {
+    /// Deterministic DDIM over a strided subset of the 1000 timesteps.
+    Ddim,
+    /// The paper's ancestral DDPM over all 1000 timesteps.
+    Ddpm,
+}
+
+#[derive(Clone, Copy, Debug)]
+pub struct SamplerConfig {
+    pub kind: SamplerKind,
+    /// Denoising steps (DDPM always uses every timestep).
+    pub steps: usize,
+    /// Refinement interval N in steps.
+    pub refine_every: usize,
+    /// Lift refined keys whose feet go below the floor.
+    pub ground_fix: bool,
+}
+
+impl SamplerConfig {
+    /// 50 DDIM steps, refinement every 5 steps: 10 refinement events, as the paper's N=100 of 1000.
+    pub fn fast() -> SamplerConfig {
+        SamplerConfig { kind: SamplerKind::Ddim, steps: 50, refine_every: 5, ground_fix: true }
+    }
+    /// The paper's sampler: 1000 DDPM steps, refinement every 100.
+    pub fn paper() -> SamplerConfig {
+        SamplerConfig { kind: SamplerKind::Ddpm, steps: 1000, refine_every: 100, ground_fix: true }
+    }
+}
+
+/// Result of sampling one window.
+pub struct SampledWindow {
+    /// Raw feature rows, `[valid * FEATURE_DIM]`, root relative to the window origin.
+    pub features: Vec<f32>,
+    /// The keys as refined at the last refinement event (raw rows), in key order.
+    pub refined_keys: Vec<Vec<f32>>,
+}
+
+/// U's search range around a key's authored frame: ±0.5 s at 20 fps (the paper's ±10 frames).
+pub const SEARCH_FRAMES: i64 = 10;
+
+/// Feature indices that carry a joint: its 6D rotation, plus the root translation for the hip.
+pub fn joint_dims(j: usize) -> std::ops::Range<usize> {
+    if j == 0 {
+        0..features::rot_offset(1)
+    } else {
+        features::rot_offset(j)..features::rot_offset(j) + 6
+    }
+}
+
+/// Per-feature tolerance of a key (each joint's C spread over its dims).
+pub fn tolerance_row(key: &ModelKey) -> Vec<f32> {
+    let mut row = vec![0.0; FEATURE_DIM];
+    for j in 0..NUM_JOINTS {
+        for d in joint_dims(j) {
+            row[d] = key.tolerance[j];
+        }
+    }
+    row
+}
+
+/// Squared distance between a key and a frame on the key's posed joints (raw features).
+pub fn key_distance(key: &ModelKey, row: &[f32]) -> f32 {
+    (0..NUM_JOINTS)
+        .filter(|&j| key.posed[j])
+        .flat_map(joint_dims)
+        .map(|d| (key.pose[d] - row[d]).powi(2))
+        .sum()
+}
+
+/// The frame of `rows` within ±`SEARCH_FRAMES` of the key's authored frame that best matches it.
+pub fn best_match(key: &ModelKey, rows: &[f32], valid: usize, search: i64) -> usize {
+    let lo = (key.frame - search).max(0);
+    let hi = (key.frame + search).min(valid as i64 - 1);
+    let mut best = key.frame.clamp(0, valid as i64 - 1) as usize;
+    let mut best_d = f32::MAX;
+    for f in lo..=hi {
+        let f = f as usize;
+        let d = key_distance(key, &rows[f * FEATURE_DIM..(f + 1) * FEATURE_DIM]);
+        if d < best_d {
+            best_d = d;
+            best = f;
+        }
+    }
+    best
+}
+
+/// Re-orthonormalises every 6D rotation of a raw feature row.
+pub fn orthonormalize_row(row: &mut [f32]) {
+    for j in 0..NUM_JOINTS {
+        let o = features::rot_offset(j);
+        let six: Vec<f64> = row[o..o + 6].iter().map(|v| *v as f64).collect();
+        for (d, v) in mat_to_6d(&sixd_to_mat(&six)).iter().enumerate() {
+            row[o + d] = *v as f32;
+        }
+    }
+}
+
+/// Lifts a pose whose lowest foot point is below the floor (y = 0) by moving the root up.
+pub fn lift_out_of_ground(row: &mut [f32]) {
+    let motion = features::from_features(row, 20.0, [0.0, 0.0]);
+    let lowest = motion.world_points(0).iter().map(|p| p[1]).fold(f64::MAX, f64::min);
+    if lowest < 0.0 {
+        row[1] -= (lowest / 100.0) as f32;
+    }
+}
+
+/// The condition X over `frames` frames: the keys linearly interpolated; over the carried
+/// overlap of a long shot, a cross-fade from the previous window's frames to that interpolation.
+pub fn build_condition(keys: &[(i64, Vec<f32>)], carried: &[(usize, Vec<f32>)], frames: usize) -> Vec<f32> {
+    let all: Vec<(f64, &[f32])> = keys.iter().map(|(f, r)| (*f as f64, r.as_slice())).collect();
+    let mut x = features::interpolate_keys(&all, frames);
+    for (i, (f, row)) in carried.iter().enumerate() {
+        let w = carry_weight(i, carried.len());
+        for (d, v) in x[f * FEATURE_DIM..(f + 1) * FEATURE_DIM].iter_mut().enumerate() {
+            *v = w * row[d] + (1.0 - w) * *v;
+        }
+    }
+    x
+}
+
+/// Constraint refinement of every key from U's prediction (raw rows).
+fn refine_keys(problem: &WindowProblem, current: &mut [Vec<f32>], u_pred: &[f32], running: bool, ground_fix: bool) {
+    for (k, key) in problem.keys.iter().enumerate() {
+        if key.frame < 0 || key.frame >= problem.valid as i64 {
+            continue;
+        }
+        let star = best_match(key, u_pred, problem.valid, SEARCH_FRAMES);
+        let proposal = &u_pred[star * FEATURE_DIM..(star + 1) * FEATURE_DIM];
+        let c = tolerance_row(key);
+        let base: Vec<f32> = if running { current[k].clone() } else { key.pose.clone() };
+        let mut refined: Vec<f32> = (0..FEATURE_DIM).map(|d| c[d] * base[d] + (1.0 - c[d]) * proposal[d]).collect();
+        orthonormalize_row(&mut refined);
+        if ground_fix {
+            lift_out_of_ground(&mut refined);
+        }
+        current[k] = refined;
+    }
+}
+
+fn to_tensor(rows: &[f32], batch: usize, frames: usize) -> Result<Tensor> {
+    Ok(Tensor::from_vec(rows.to_vec(), (batch, frames, FEATURE_DIM), &Device::Cpu)?)
+}
+
+fn normalized(norm: &Normalizer, rows: &[f32]) -> Vec<f32> {
+    let mut v = rows.to_vec();
+    norm.normalize(&mut v);
+    v
+}
+
+fn raw(norm: &Normalizer, t: &Tensor) -> Result<Vec<f32>> {
+    let mut v = t.flatten_all()?.to_vec1::<f32>()?;
+    norm.denormalize(&mut v);
+    Ok(v)
+}
+
+/// Samples one window. `frames` is the model window (padding beyond `problem.valid`).
+pub fn sample_window(
+    model: &Denoiser,
+    sched: &Schedule,
+    norm: &Normalizer,
+    problem: &WindowProblem,
+    method: MethodParams,
+    sampler: &SamplerConfig,
+    rng: &mut ChaCha8Rng,
+) -> Result<SampledWindow> {
+    let frames = model.config().window_len;
+    let mut refined: Vec<Vec<f32>> = problem.keys.iter().map(|k| k.pose.clone()).collect();
+    let keyed = |refined: &[Vec<f32>]| -> Vec<(i64, Vec<f32>)> {
+        problem.keys.iter().zip(refined).map(|(k, r)| (k.frame, r.clone())).collect()
+    };
+    let mut x_cond = to_tensor(&normalized(norm, &build_condition(&keyed(&refined), &problem.carried, frames)), 1, frames)?;
+    let masks = baselines::KeyMasks::new(problem, frames, norm, method);
+    let one = Tensor::new(&[1f32], &Device::Cpu)?;
+    let zero = Tensor::new(&[0f32], &Device::Cpu)?;
+    let both_keep = Tensor::new(&[1f32, 0.0], &Device::Cpu)?;
+
+    let mut denoise = |x_t: &Tensor, step: usize, t: usize| -> Result<Tensor> {
+        let tt = Tensor::new(&[t as f32], &Device::Cpu)?;
+        let x0 = match method {
+            MethodParams::Refine { running } => {
+                if step % sampler.refine_every == 0 {
+                    let (r, u) = forward_r_and_u(model, x_t, &x_cond, t, &both_keep)?;
+                    let u_raw = raw(norm, &u)?;
+                    refine_keys(problem, &mut refined, &u_raw, running, sampler.ground_fix);
+                    let x = build_condition(&keyed(&refined), &problem.carried, frames);
+                    x_cond = to_tensor(&normalized(norm, &x), 1, frames)?;
+                    r
+                } else {
+                    model.forward(x_t, &tt, Some(&x_cond), &one)?
+                }
+            }
+            MethodParams::NoTolerance | MethodParams::Inbetween => model.forward(x_t, &tt, Some(&x_cond), &one)?,
+            MethodParams::Blend | MethodParams::SoftMask { .. } => {
+                let (r, u) = forward_r_and_u(model, x_t, &x_cond, t, &both_keep)?;
+                masks.blend(&r, &u)?
+            }
+            MethodParams::Guidance { w } => masks.guided_x0(model, x_t, t, w, &zero)?,
+            MethodParams::Prior => model.forward(x_t, &tt, None, &zero)?,
+        };
+        let x0 = if matches!(method, MethodParams::Inbetween) { masks.impose_keys(&x0)? } else { x0 };
+        masks.impose_carried(&x0)
+    };
+
+    let x_start = diffusion::randn_tensor(rng, &[1, frames, FEATURE_DIM])?;
+    let out = match sampler.kind {
+        SamplerKind::Ddim => {
+            let ts = diffusion::strided_timesteps(sched.timesteps(), sampler.steps);
+            diffusion::ddim_sample(sched, x_start, &ts, 0.0, rng, &mut denoise)?
+        }
+        SamplerKind::Ddpm => diffusion::ddpm_sample(sched, x_start, sched.timesteps() - 1, rng, &mut denoise)?,
+    };
+    let out = masks.impose_carried(&if matches!(method, MethodParams::Inbetween) { masks.impose_keys(&out)? } else { out })?;
+    let mut rows = raw(norm, &out)?;
+    rows.truncate(problem.valid * FEATURE_DIM);
+    for row in rows.chunks_mut(FEATURE_DIM) {
+        orthonormalize_row(row);
+    }
+    Ok(SampledWindow { features: rows, refined_keys: refined })
+}
+
+/// R (with condition X) and U (null condition) on the same noisy motion, as one batch of two.
+fn forward_r_and_u(model: &Denoiser, x_t: &Tensor, x_cond: &Tensor, t: usize, keep: &Tensor) -> Result<(Tensor, Tensor)> {
+    let x2 = Tensor::cat(&[x_t, x_t], 0)?;
+    let c2 = Tensor::cat(&[x_cond, x_cond], 0)?;
+    let t2 = Tensor::new(&[t as f32, t as f32], &Device::Cpu)?;
+    let out = model.forward(&x2, &t2, Some(&c2), keep)?;
+    Ok((out.narrow(0, 0, 1)?, out.narrow(0, 1, 1)?))
+}
+
+/// Weight of the previous window on the i-th of `n` carried frames: a cosine ramp from 1 to 0,
+/// so the new window takes over smoothly instead of at a hard seam.
+pub fn carry_weight(i: usize, n: usize) -> f32 {
+    0.5 * (1.0 + (std::f32::consts::PI * i as f32 / n.max(1) as f32).cos())
+}
+
+/// Root planar dims are relative to the window origin; used by callers shifting windows.
+pub fn shift_root(rows: &mut [f32], dx: f32, dz: f32) {
+    for row in rows.chunks_mut(FEATURE_DIM) {
+        row[0] += dx;
+        row[2] += dz;
+    }
+}
+
+#[allow(dead_code)]
+const _: () = assert!(ROOT_DIMS == 3);
+
+/// A tensor of ones/zeros as f32 (helper for masks).
+pub(crate) fn mask_tensor(values: Vec<f32>, frames: usize) -> Result<Tensor> {
+    Ok(Tensor::from_vec(values, (1, frames, FEATURE_DIM), &Device::Cpu)?.to_dtype(DType::F32)?)
+}
