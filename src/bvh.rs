@@ -144,15 +144,18 @@ impl Bvh {
         })?;
         let at = |line: usize, message: String| BvhError::AtLine { path: origin.to_owned(), line, message };
         let header = prescan(text).map_err(|(line, m)| at(line, m))?;
-        let anim = bvh_anim::from_bytes(bytes).map_err(|e| {
+        // bvh_anim reads the hierarchy; the motion values were already read (as f64) by `prescan`.
+        let hierarchy_only = format!("{}MOTION\nFrames: 0\nFrame Time: {}\n", &text[..header.motion_offset], header.frame_time);
+        let anim = bvh_anim::from_bytes(hierarchy_only.as_bytes()).map_err(|e| {
             let line = e.line().map(|l| l + 1).unwrap_or(header.motion_line);
-            at(line, format!("{}", e))
+            at(line, strip_line_prefix(&e.to_string()))
         })?;
         let mut joints: Vec<Joint> = Vec::new();
         let mut first_channel = 0;
-        for j in anim.joints() {
+        for (index, j) in anim.joints().enumerate() {
             let data = j.data();
-            let name = data.name().to_string();
+            // bvh_anim splits names at ':' (Mixamo's `mixamorig:Hips`); keep the name as written.
+            let name = header.joint_names.get(index).cloned().unwrap_or_else(|| data.name().to_string());
             if let Some(prev) = joints.iter().position(|p| p.name == name) {
                 let line = header.joint_lines.get(joints.len()).copied().unwrap_or(1);
                 return Err(at(line, format!("duplicate joint name '{name}' (also joint #{})", prev + 1)));
@@ -186,8 +189,7 @@ impl Bvh {
                 message: format!("HIERARCHY declares {} channels but {} were read", header.channels_declared, first_channel),
             });
         }
-        let motion: Vec<f64> = anim.frames().flat_map(|f| f.as_slice().iter().map(|&v| v as f64).collect::<Vec<_>>()).collect();
-        Ok(Bvh { joints, frame_time: header.frame_time, num_channels: first_channel, motion })
+        Ok(Bvh { joints, frame_time: header.frame_time, num_channels: first_channel, motion: header.motion })
     }
 
     /// BVH text, keeping hierarchy, names, offsets, End Sites, channel orders and frame time.
@@ -228,7 +230,7 @@ impl Bvh {
         let _ = writeln!(out, "{ind}}}");
     }
 
-    /// Writes atomically: a temp file in the destination folder, then rename. Never writes over `protect`.
+    /// Writes atomically: a temp file in the destination folder, then rename.
     pub fn save(&self, path: &Path) -> anyhow::Result<()> {
         write_atomic(path, self.to_text().as_bytes())
     }
@@ -242,9 +244,30 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> anyhow::Result<()> {
     std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_else(|| "out".into());
     let tmp = dir.join(format!(".{name}.tmp-{}", std::process::id()));
-    std::fs::write(&tmp, bytes).with_context(|| format!("writing {}", tmp.display()))?;
-    std::fs::rename(&tmp, path).with_context(|| format!("renaming {} to {}", tmp.display(), path.display()))?;
-    Ok(())
+    let result = std::fs::write(&tmp, bytes)
+        .with_context(|| format!("writing {}", tmp.display()))
+        .and_then(|_| std::fs::rename(&tmp, path).with_context(|| format!("renaming {} to {}", tmp.display(), path.display())));
+    if result.is_err() {
+        let _ = std::fs::remove_file(&tmp);
+    }
+    result
+}
+
+/// bvh_anim puts its own 0-based line inside some messages ("...hierarchy: 7: could not parse...");
+/// ours is already in front, so drop it.
+fn strip_line_prefix(message: &str) -> String {
+    let mut out = String::with_capacity(message.len());
+    let mut rest = message;
+    while let Some(i) = rest.find(": ") {
+        out.push_str(&rest[..i + 2]);
+        rest = &rest[i + 2..];
+        let digits = rest.chars().take_while(|c| c.is_ascii_digit()).count();
+        if digits > 0 && rest[digits..].starts_with(": ") {
+            rest = &rest[digits + 2..];
+        }
+    }
+    out.push_str(rest);
+    out
 }
 
 fn clean_zero(v: f64) -> f64 {
@@ -274,6 +297,11 @@ struct Header {
     frame_time: f64,
     channels_declared: usize,
     motion_line: usize,
+    /// Byte offset of the MOTION keyword.
+    motion_offset: usize,
+    /// Names as written on each ROOT/JOINT line.
+    joint_names: Vec<String>,
+    motion: Vec<f64>,
     /// 1-based line of each ROOT/JOINT declaration, in order.
     joint_lines: Vec<usize>,
 }
@@ -282,19 +310,30 @@ struct Header {
 fn prescan(text: &str) -> Result<Header, (usize, String)> {
     let mut channels_declared = 0usize;
     let mut joint_lines = Vec::new();
-    let mut lines = text.split('\n').enumerate().map(|(i, l)| (i + 1, l.trim_end_matches('\r')));
+    let mut joint_names = Vec::new();
+    let mut offset = 0usize;
+    let mut lines = text.split('\n').enumerate().map(|(i, l)| {
+        let start = offset;
+        offset += l.len() + 1;
+        (i + 1, l.trim_end_matches('\r'), start)
+    });
     let mut motion_line = 0;
-    let mut last_line = 0;
-    for (n, line) in lines.by_ref() {
-        last_line = n;
+    let mut motion_offset = 0;
+    let mut last_line = 1;
+    for (n, line, start) in lines.by_ref() {
         let t = line.trim();
+        if !t.is_empty() {
+            last_line = n;
+        }
         let mut tok = t.split_whitespace();
         match tok.next() {
-            Some("ROOT") | Some("JOINT") => {
+            Some(kw @ ("ROOT" | "JOINT")) => {
                 joint_lines.push(n);
-                if tok.next().is_none() {
+                let name = t[kw.len()..].trim();
+                if name.is_empty() {
                     return Err((n, "joint without a name".into()));
                 }
+                joint_names.push(name.to_string());
             }
             Some("CHANNELS") => {
                 let count: usize = tok
@@ -309,6 +348,7 @@ fn prescan(text: &str) -> Result<Header, (usize, String)> {
             }
             Some("MOTION") => {
                 motion_line = n;
+                motion_offset = start;
                 break;
             }
             _ => {}
@@ -317,6 +357,7 @@ fn prescan(text: &str) -> Result<Header, (usize, String)> {
     if motion_line == 0 {
         return Err((last_line.max(1), "no MOTION section (file truncated?)".into()));
     }
+    let mut lines = lines.map(|(n, l, _)| (n, l));
     let mut next_nonempty = || lines.by_ref().find(|(_, l)| !l.trim().is_empty());
     let (fl, frames_line) = next_nonempty().ok_or((motion_line, "MOTION has no 'Frames:' line".to_string()))?;
     let frames: usize = frames_line
@@ -338,6 +379,7 @@ fn prescan(text: &str) -> Result<Header, (usize, String)> {
     }
     let mut seen = 0usize;
     let mut last = tl;
+    let mut motion = Vec::with_capacity(frames * channels_declared);
     for (n, line) in lines {
         if line.trim().is_empty() {
             continue;
@@ -347,7 +389,7 @@ fn prescan(text: &str) -> Result<Header, (usize, String)> {
         for (c, v) in line.split_whitespace().enumerate() {
             count += 1;
             match v.parse::<f64>() {
-                Ok(x) if x.is_finite() => {}
+                Ok(x) if x.is_finite() => motion.push(x),
                 Ok(_) => return Err((n, format!("value {} of frame {seen} is '{v}' (not finite)", c + 1))),
                 Err(_) => return Err((n, format!("value {} of frame {seen} is '{v}', not a number", c + 1))),
             }
@@ -360,5 +402,5 @@ fn prescan(text: &str) -> Result<Header, (usize, String)> {
     if seen != frames {
         return Err((last, format!("'Frames: {frames}' but {seen} frame lines follow (file truncated?)")));
     }
-    Ok(Header { frame_time, channels_declared, motion_line, joint_lines })
+    Ok(Header { frame_time, channels_declared, motion_line, motion_offset, joint_names, motion, joint_lines })
 }

@@ -3,12 +3,15 @@
 //! training windows with the dataset's mirror / yaw augmentation.
 //!
 //! Input per frame: the normalised features `x`, their first difference `v = x(f) - x(f-1)` and
-//! second difference `a`, each difference divided by its per-channel standard deviation over the
-//! training windows (so clean motion gives unit-scale inputs and jitter or sliding gives large
-//! ones). Encoder: frame linear → residual conv (k=3) → stride-2 conv → residual conv → stride-2
+//! second difference `a`, each difference divided by its per-channel RMS over the training
+//! windows (so clean motion gives unit-scale inputs and jitter gives large ones), and 16 foot
+//! channels from forward kinematics ([`foot_channels`]: world velocity and height above the
+//! window's lowest foot point of both ankles and toes, also RMS-scaled), which is what makes foot
+//! sliding visible: the rotations and root alone show it only as a root speed that does not match
+//! the leg swing. Encoder: frame linear → residual conv (k=3) → stride-2 conv → residual conv → stride-2
 //! conv → residual conv → flatten (15 steps) → linear to the embedding (64 dims by default).
-//! Decoder: the mirror image, back to `x`. Loss: MSE on `x`, plus MSE on the scaled `v` and
-//! (half weight) `a` of the reconstruction, so the code must carry the motion's dynamics, not only
+//! Decoder: the mirror image, back to `x` and the foot channels. Loss: MSE on `x` and on the foot
+//! channels, plus MSE on the scaled `v` and (half weight) `a` of the reconstruction, so the code must carry the motion's dynamics, not only
 //! its poses. Temporal convolutions are unfolded (shifted copies concatenated) and run as matmuls.
 //!
 //! Files: `encoder.safetensors` (weights) and `encoder.json` ([`EncoderMeta`]: config, a copy of
@@ -29,6 +32,38 @@ use serde::{Deserialize, Serialize};
 use crate::dataset::{MocapDataset, MODEL_FPS, WINDOW};
 use crate::features::{self, Normalizer, FEATURE_DIM};
 use crate::retarget::CanonicalMotion;
+use crate::skeleton::index_of;
+
+/// Foot channels per frame: for left ankle, left toe, right ankle, right toe: world velocity
+/// (x, y, z, m/s) and height above the window's lowest foot point (m).
+pub const FOOT_CHANNELS: usize = 16;
+
+/// [`FOOT_CHANNELS`] values per frame of a raw (unnormalised) window at [`MODEL_FPS`]: FK of the
+/// features; velocity is the backward difference (0 at the first frame).
+pub fn foot_channels(raw: &[f32]) -> Vec<f32> {
+    let m = features::from_features(raw, MODEL_FPS, [0.0, 0.0]);
+    let feet = [index_of("lFoot").unwrap(), index_of("rFoot").unwrap()];
+    let pts: Vec<[[f64; 3]; 4]> = (0..m.len())
+        .map(|f| {
+            let p = m.world_points(f);
+            let g = |i: usize| [p[i][0] / 100.0, p[i][1] / 100.0, p[i][2] / 100.0];
+            let e = crate::metrics::end_site_point;
+            [g(feet[0]), g(e(feet[0])), g(feet[1]), g(e(feet[1]))]
+        })
+        .collect();
+    let floor = pts.iter().flatten().map(|p| p[1]).fold(f64::INFINITY, f64::min);
+    let mut out = Vec::with_capacity(pts.len() * FOOT_CHANNELS);
+    for f in 0..pts.len() {
+        for k in 0..4 {
+            let prev = pts[f.saturating_sub(1)][k];
+            for a in 0..3 {
+                out.push(((pts[f][k][a] - prev[a]) * MODEL_FPS) as f32);
+            }
+            out.push((pts[f][k][1] - floor) as f32);
+        }
+    }
+    out
+}
 
 pub const ENCODER_FILE: &str = "encoder.safetensors";
 pub const ENCODER_CONFIG_FILE: &str = "encoder.json";
@@ -55,8 +90,8 @@ impl EncoderConfig {
         EncoderConfig { feature_dim, window, width: 32, embed_dim: 16 }
     }
     fn validate(&self) -> Result<()> {
-        if self.window == 0 || self.window % 4 != 0 || self.width == 0 || self.embed_dim == 0 || self.feature_dim == 0 {
-            bail!("invalid encoder config {self:?} (window must be a positive multiple of 4)");
+        if self.window == 0 || self.window % 4 != 0 || self.width == 0 || self.embed_dim == 0 || self.feature_dim != FEATURE_DIM {
+            bail!("invalid encoder config {self:?} (window must be a positive multiple of 4, features {FEATURE_DIM})");
         }
         Ok(())
     }
@@ -121,6 +156,8 @@ pub struct EncoderMeta {
     /// Per-channel scale of the first and second frame differences of normalised windows.
     pub vel_scale: Vec<f32>,
     pub acc_scale: Vec<f32>,
+    /// Per-channel scale of the [`foot_channels`].
+    pub foot_scale: Vec<f32>,
     /// (first-difference, second-difference) loss weights used in training.
     pub loss_weights: [f64; 2],
     pub steps: usize,
@@ -163,14 +200,14 @@ fn build(cfg: &EncoderConfig, get: &mut dyn FnMut(&str, usize, usize) -> Result<
     let (w, fd, e, t4) = (cfg.width, cfg.feature_dim, cfg.embed_dim, cfg.window / 4);
     Ok(Net {
         cfg: cfg.clone(),
-        input: get("input", 3 * fd, w)?,
+        input: get("input", 3 * fd + FOOT_CHANNELS, w)?,
         enc: [get("enc.0", 3 * w, w)?, get("enc.1", 3 * w, w)?, get("enc.2", 3 * w, w)?],
         down: [get("down.0", 2 * w, w)?, get("down.1", 2 * w, w)?],
         to_z: get("to_z", t4 * w, e)?,
         from_z: get("from_z", e, t4 * w)?,
         dec: [get("dec.0", 3 * w, w)?, get("dec.1", 3 * w, w)?, get("dec.2", 3 * w, w)?],
         up: [get("up.0", w, w)?, get("up.1", w, w)?],
-        output: get("output", w, fd)?,
+        output: get("output", w, fd + FOOT_CHANNELS)?,
     })
 }
 
@@ -220,12 +257,16 @@ fn diff(x: &Tensor) -> candle_core::Result<Tensor> {
 }
 
 impl Net {
-    /// [B, T, 3D]: x, v / vel_scale, a / acc_scale.
-    fn inputs(&self, x: &Tensor, vel: &Tensor, acc: &Tensor) -> candle_core::Result<(Tensor, Tensor)> {
+    /// Scaled differences [B, T, 2D]: v / vel_scale, a / acc_scale.
+    fn dynamics(&self, x: &Tensor, vel: &Tensor, acc: &Tensor) -> candle_core::Result<Tensor> {
         let v = diff(x)?;
         let a = diff(&v)?;
-        let (vs, as_) = (v.broadcast_div(vel)?, a.broadcast_div(acc)?);
-        Ok((Tensor::cat(&[x, &vs, &as_], 2)?, Tensor::cat(&[&vs, &as_], 2)?))
+        Tensor::cat(&[&v.broadcast_div(vel)?, &a.broadcast_div(acc)?], 2)
+    }
+    /// Network input [B, T, 3D + 16]: x, scaled differences, scaled foot channels.
+    fn inputs(&self, x: &Tensor, foot: &Tensor, vel: &Tensor, acc: &Tensor) -> candle_core::Result<(Tensor, Tensor)> {
+        let dynamics = self.dynamics(x, vel, acc)?;
+        Ok((Tensor::cat(&[x, &dynamics, foot], 2)?, dynamics))
     }
     fn encode_inputs(&self, inp: &Tensor) -> candle_core::Result<Tensor> {
         let b = inp.dim(0)?;
@@ -247,13 +288,15 @@ impl Net {
         h = conv_block(&self.dec[2], &h)?;
         self.output.forward(&h)
     }
-    /// Reconstruction loss of a batch [B, T, D] of normalised windows.
-    fn loss(&self, x: &Tensor, vel: &Tensor, acc: &Tensor, w: [f64; 2]) -> candle_core::Result<Tensor> {
-        let (inp, dyn_in) = self.inputs(x, vel, acc)?;
-        let x_hat = self.decode(&self.encode_inputs(&inp)?)?;
-        let (_, dyn_hat) = self.inputs(&x_hat, vel, acc)?;
+    /// Reconstruction loss of a batch [B, T, D] of normalised windows with their scaled foot channels.
+    fn loss(&self, x: &Tensor, foot: &Tensor, vel: &Tensor, acc: &Tensor, w: [f64; 2]) -> candle_core::Result<Tensor> {
+        let (inp, dyn_in) = self.inputs(x, foot, vel, acc)?;
+        let out = self.decode(&self.encode_inputs(&inp)?)?;
         let d = self.cfg.feature_dim;
-        let pose = (&x_hat - x)?.sqr()?.mean_all()?;
+        let x_hat = out.narrow(D::Minus1, 0, d)?;
+        let foot_hat = out.narrow(D::Minus1, d, FOOT_CHANNELS)?;
+        let dyn_hat = self.dynamics(&x_hat, vel, acc)?;
+        let pose = ((&x_hat - x)?.sqr()?.mean_all()? + (foot_hat - foot)?.sqr()?.mean_all()?)?;
         let err = (dyn_hat - dyn_in)?.sqr()?;
         let v = err.narrow(D::Minus1, 0, d)?.mean_all()?;
         let a = err.narrow(D::Minus1, d, d)?.mean_all()?;
@@ -267,7 +310,19 @@ pub struct MotionEncoder {
     params: Vec<(String, Tensor)>,
     vel: Tensor,
     acc: Tensor,
+    foot: Vec<f32>,
     pub meta: EncoderMeta,
+}
+
+/// Scaled foot channels of a raw window.
+fn scaled_foot(raw: &[f32], scale: &[f32]) -> Vec<f32> {
+    let mut f = foot_channels(raw);
+    for row in f.chunks_mut(FOOT_CHANNELS) {
+        for (v, s) in row.iter_mut().zip(scale) {
+            *v /= s;
+        }
+    }
+    f
 }
 
 fn write_atomic(path: &Path, write: impl FnOnce(&Path) -> Result<()>) -> Result<()> {
@@ -298,7 +353,17 @@ impl MotionEncoder {
             Ok(Linear::new((*w).clone(), Some((*b).clone())))
         })?;
         let d = cfg.feature_dim;
-        Ok(MotionEncoder { net, vel: scale_tensor(&meta.vel_scale, d)?, acc: scale_tensor(&meta.acc_scale, d)?, params, meta })
+        if meta.foot_scale.len() != FOOT_CHANNELS || meta.norm_mean.len() != d || meta.norm_std.len() != d {
+            bail!("encoder.json: normalisation or foot scale of the wrong size");
+        }
+        Ok(MotionEncoder {
+            net,
+            vel: scale_tensor(&meta.vel_scale, d)?,
+            acc: scale_tensor(&meta.acc_scale, d)?,
+            foot: meta.foot_scale.clone(),
+            params,
+            meta,
+        })
     }
 
     pub fn config(&self) -> &EncoderConfig {
@@ -337,21 +402,32 @@ impl MotionEncoder {
         MotionEncoder::from_parts(&cfg, params, meta).with_context(|| format!("loading {}", wpath.display()))
     }
 
+    /// Tensors (x [B, T, D], scaled foot channels [B, T, 16]) of normalised windows.
+    fn batch(&self, windows: &[Vec<f32>], first: usize) -> Result<(Tensor, Tensor)> {
+        let (t, d) = (self.net.cfg.window, self.net.cfg.feature_dim);
+        let norm = self.normalizer();
+        let mut flat = Vec::with_capacity(windows.len() * t * d);
+        let mut foot = Vec::with_capacity(windows.len() * t * FOOT_CHANNELS);
+        for (i, w) in windows.iter().enumerate() {
+            if w.len() != t * d {
+                bail!("window {} has {} values, expected {t} x {d}", first + i, w.len());
+            }
+            flat.extend_from_slice(w);
+            let mut raw = w.clone();
+            norm.denormalize(&mut raw);
+            foot.extend(scaled_foot(&raw, &self.foot));
+        }
+        let n = windows.len();
+        Ok((Tensor::from_vec(flat, (n, t, d), &Device::Cpu)?, Tensor::from_vec(foot, (n, t, FOOT_CHANNELS), &Device::Cpu)?))
+    }
+
     /// Embeddings of windows, each `window × feature_dim` values already in the dataset's
     /// normalisation ([`MotionEncoder::normalizer`]); batches of 256, no gradients.
     pub fn embed(&self, windows: &[Vec<f32>]) -> Result<Vec<Vec<f64>>> {
-        let (t, d) = (self.net.cfg.window, self.net.cfg.feature_dim);
         let mut out = Vec::with_capacity(windows.len());
         for chunk in windows.chunks(256) {
-            let mut flat = Vec::with_capacity(chunk.len() * t * d);
-            for (i, w) in chunk.iter().enumerate() {
-                if w.len() != t * d {
-                    bail!("window {} has {} values, expected {t} x {d}", out.len() + i, w.len());
-                }
-                flat.extend_from_slice(w);
-            }
-            let x = Tensor::from_vec(flat, (chunk.len(), t, d), &Device::Cpu)?;
-            let (inp, _) = self.net.inputs(&x, &self.vel, &self.acc)?;
+            let (x, foot) = self.batch(chunk, out.len())?;
+            let (inp, _) = self.net.inputs(&x, &foot, &self.vel, &self.acc)?;
             let z = self.net.encode_inputs(&inp)?.to_vec2::<f32>()?;
             out.extend(z.into_iter().map(|r| r.into_iter().map(|v| v as f64).collect()));
         }
@@ -360,15 +436,10 @@ impl MotionEncoder {
 
     /// Mean reconstruction loss over windows (normalised, as for [`MotionEncoder::embed`]).
     pub fn reconstruction_loss(&self, windows: &[Vec<f32>]) -> Result<f64> {
-        let (t, d) = (self.net.cfg.window, self.net.cfg.feature_dim);
         let (mut sum, mut n) = (0.0, 0usize);
         for chunk in windows.chunks(64) {
-            let flat: Vec<f32> = chunk.iter().flat_map(|w| w.iter().copied()).collect();
-            if flat.len() != chunk.len() * t * d {
-                bail!("windows must have {t} x {d} values");
-            }
-            let x = Tensor::from_vec(flat, (chunk.len(), t, d), &Device::Cpu)?;
-            sum += self.net.loss(&x, &self.vel, &self.acc, self.meta.loss_weights)?.to_scalar::<f32>()? as f64 * chunk.len() as f64;
+            let (x, foot) = self.batch(chunk, n)?;
+            sum += self.net.loss(&x, &foot, &self.vel, &self.acc, self.meta.loss_weights)?.to_scalar::<f32>()? as f64 * chunk.len() as f64;
             n += chunk.len();
         }
         Ok(if n == 0 { f64::NAN } else { sum / n as f64 })
@@ -431,6 +502,23 @@ pub fn train_encoder(ds: &MocapDataset, out_dir: &Path, steps: usize, seed: u64,
     train_encoder_with(ds, out_dir, &opts)
 }
 
+/// Per-channel RMS over rows of `d` values, floored at a tenth of the channel mean.
+fn rms_scales(rows: &[Vec<f32>], d: usize) -> Vec<f32> {
+    let mut s = vec![0f64; d];
+    let mut n = 0usize;
+    for r in rows {
+        for row in r.chunks(d) {
+            for (acc, v) in s.iter_mut().zip(row) {
+                *acc += (*v as f64) * (*v as f64);
+            }
+            n += 1;
+        }
+    }
+    let rms: Vec<f64> = s.iter().map(|x| (x / n.max(1) as f64).sqrt()).collect();
+    let floor = (0.1 * rms.iter().sum::<f64>() / d as f64).max(1e-4);
+    rms.iter().map(|r| r.max(floor) as f32).collect()
+}
+
 /// Per-channel RMS of the first and second differences over normalised windows, floored at a
 /// tenth of the channel mean so near-constant channels do not blow up.
 fn difference_scales(windows: &[Vec<f32>], d: usize) -> (Vec<f32>, Vec<f32>) {
@@ -482,15 +570,18 @@ pub fn fit_encoder(ds: &MocapDataset, opts: &EncoderTrainOptions) -> Result<(Mot
     }
     let start = Instant::now();
     let (t, d) = (cfg.window, cfg.feature_dim);
-    let draw = |rng: &mut ChaCha8Rng| -> Vec<f32> {
+    // (normalised window, unscaled foot channels)
+    let draw = |rng: &mut ChaCha8Rng| -> (Vec<f32>, Vec<f32>) {
         let (tk, s, v) = pool[rng.gen_range(0..pool.len())];
         let (mut w, _) = ds.window(tk, s, v, rng.gen_bool(0.5), rng.gen_range(0.0..std::f32::consts::TAU));
+        let foot = foot_channels(&w);
         ds.normalizer.normalize(&mut w);
-        w
+        (w, foot)
     };
     let mut rng = ChaCha8Rng::seed_from_u64(opts.seed ^ 0x5CA1E);
-    let sample: Vec<Vec<f32>> = (0..2000.min(8 * pool.len())).map(|_| draw(&mut rng)).collect();
+    let (sample, sample_feet): (Vec<Vec<f32>>, Vec<Vec<f32>>) = (0..1000.min(8 * pool.len())).map(|_| draw(&mut rng)).unzip();
     let (vel_scale, acc_scale) = difference_scales(&sample, d);
+    let foot_scale = rms_scales(&sample_feet, FOOT_CHANNELS);
 
     // Parameters: uniform(±1/sqrt(fan_in)) weights from a seeded rng, zero biases.
     let mut rng = ChaCha8Rng::seed_from_u64(opts.seed);
@@ -515,9 +606,16 @@ pub fn fit_encoder(ds: &MocapDataset, opts: &EncoderTrainOptions) -> Result<(Mot
     let mut losses = Vec::with_capacity(opts.steps);
     for step in 1..=opts.steps {
         let mut rng = ChaCha8Rng::seed_from_u64(opts.seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ step as u64);
-        let flat: Vec<f32> = (0..opts.batch_size).flat_map(|_| draw(&mut rng)).collect();
+        let mut flat = Vec::with_capacity(opts.batch_size * t * d);
+        let mut feet = Vec::with_capacity(opts.batch_size * t * FOOT_CHANNELS);
+        for _ in 0..opts.batch_size {
+            let (w, f) = draw(&mut rng);
+            flat.extend(w);
+            feet.extend(f.chunks(FOOT_CHANNELS).flat_map(|r| r.iter().zip(&foot_scale).map(|(v, s)| v / s)));
+        }
         let x = Tensor::from_vec(flat, (opts.batch_size, t, d), &Device::Cpu)?;
-        let loss = net.loss(&x, &vel, &acc, [opts.vel_weight, opts.acc_weight])?;
+        let foot = Tensor::from_vec(feet, (opts.batch_size, t, FOOT_CHANNELS), &Device::Cpu)?;
+        let loss = net.loss(&x, &foot, &vel, &acc, [opts.vel_weight, opts.acc_weight])?;
         let value = loss.to_scalar::<f32>()? as f64;
         if !value.is_finite() {
             bail!("encoder loss became {value} at step {step}");
@@ -559,6 +657,7 @@ pub fn fit_encoder(ds: &MocapDataset, opts: &EncoderTrainOptions) -> Result<(Mot
         norm_std: ds.normalizer.std.clone(),
         vel_scale,
         acc_scale,
+        foot_scale,
         loss_weights: [opts.vel_weight, opts.acc_weight],
         steps: opts.steps,
         seed: opts.seed,

@@ -88,7 +88,8 @@ pub fn mat_to_euler(order: [usize; 3], m: &Mat3) -> [f64; 3] {
     let even = (a + 1) % 3 == b;
     let sign = if even { 1.0 } else { -1.0 };
     let beta = (sign * m[a][c]).clamp(-1.0, 1.0).asin();
-    let (alpha, gamma) = if (sign * m[a][c]).abs() < 1.0 - 1e-10 {
+    let cos_beta = m[a][a].hypot(m[a][b]);
+    let (alpha, gamma) = if cos_beta > 1e-12 {
         ((-sign * m[b][c]).atan2(m[c][c]), (-sign * m[a][b]).atan2(m[a][a]))
     } else {
         // Gimbal lock: only alpha + gamma (or alpha - gamma) is determined; put it all in alpha.

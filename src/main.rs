@@ -46,6 +46,9 @@ enum Command {
         /// First and last frame to show (default: the whole file).
         #[arg(long, num_args = 2)]
         range: Option<Vec<usize>>,
+        /// One row per file, on the canonical body only (e.g. blocking vs detailed).
+        #[arg(long)]
+        body_only: bool,
     },
     /// Train the denoiser (R and U in one network) on the mocap folder.
     Train {
@@ -80,7 +83,9 @@ enum Command {
     /// Detail a blocking file into natural motion on the same skeleton (writes FILE.detailed.bvh
     /// and FILE.detailed.report.json beside it unless --out is given).
     Detail {
-        file: PathBuf,
+        /// Blocking files (each written beside itself unless --out is given for a single file).
+        #[arg(required = true)]
+        files: Vec<PathBuf>,
         #[arg(long)]
         out: Option<PathBuf>,
         /// refine | no-tolerance | blend | softmask | guidance | inbetween (default: sidecar's, else refine).
@@ -146,16 +151,21 @@ enum Command {
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
+    // Sampling runs batch-1/2 forwards, where splitting matmuls over threads costs more than it
+    // saves (measured: ~20% slower); training keeps the default pool. Same thread count, same bytes.
+    if !matches!(cli.command, Command::Train { .. }) && std::env::var_os("RAYON_NUM_THREADS").is_none() {
+        std::env::set_var("RAYON_NUM_THREADS", "1");
+    }
     let result = match cli.command {
         Command::Inspect { file } => inspect(&file),
         Command::Template { out, frames, fps } => template(&out, frames, fps),
-        Command::Render { files, out, columns, range } => render(&files, &out, columns, range),
+        Command::Render { files, out, columns, range, body_only } => render(&files, &out, columns, range, body_only),
         Command::Train { data, out, steps, resume, stop_after, batch, lr, seed, size, checkpoint_every, cache } => {
             train(&data_dir(data), &cache, &out, steps, resume, stop_after, batch, lr, seed, &size, checkpoint_every)
         }
-        Command::Detail { file, out, method, tolerance, seed, samples, sampler, steps, refine_every, running, weight, width, no_ground_fix, model } => {
+        Command::Detail { files, out, method, tolerance, seed, samples, sampler, steps, refine_every, running, weight, width, no_ground_fix, model } => {
             let args = DetailArgs { out, method, tolerance, seed, samples, sampler, steps, refine_every, running, weight, width, no_ground_fix, model };
-            detail(&file, args)
+            detail_all(&files, &args)
         }
         Command::Sample { out, count, seed, model, png } => sample(&out, count, seed, model, png),
         Command::Dataset { data, cache } => dataset(&data_dir(data), &cache),
@@ -234,7 +244,7 @@ fn dataset(data: &Path, cache: &Path) -> Result<()> {
     Ok(())
 }
 
-fn render(files: &[PathBuf], out: &Path, columns: usize, range: Option<Vec<usize>>) -> Result<()> {
+fn render(files: &[PathBuf], out: &Path, columns: usize, range: Option<Vec<usize>>, body_only: bool) -> Result<()> {
     use unblock::render::Figure;
     let mut rows = Vec::new();
     for file in files {
@@ -248,7 +258,9 @@ fn render(files: &[PathBuf], out: &Path, columns: usize, range: Option<Vec<usize
             .map(|f| unblock::kinematics::bvh_world_positions(&bvh, f).into_iter().map(|p| unblock::kinematics::mat_vec(&w, p)).collect())
             .collect();
         let name = file.file_name().unwrap_or_default().to_string_lossy();
-        rows.push(Figure { label: format!("{name}: own rig ({})", mapping.map.convention), parents: bvh.joints.iter().map(|j| j.parent).collect(), frames });
+        if !body_only {
+            rows.push(Figure { label: format!("{name}: own rig ({})", mapping.map.convention), parents: bvh.joints.iter().map(|j| j.parent).collect(), frames });
+        }
         let mut motion = mapping.to_canonical(&bvh);
         motion.rot = motion.rot[a..=b].to_vec();
         motion.root = motion.root[a..=b].to_vec();
@@ -362,15 +374,33 @@ fn detail_options(shot: &Shot, a: &DetailArgs) -> Result<DetailOptions> {
     Ok(DetailOptions { method, sampler: base, tolerance: a.tolerance, seed: a.seed.or(side.seed).unwrap_or(0) })
 }
 
-fn detail(file: &Path, a: DetailArgs) -> Result<()> {
-    let shot = Shot::open(file)?;
-    let opts = detail_options(&shot, &a)?;
-    let outs = unblock::detail::output_paths(file, a.out.as_deref(), a.samples.max(1))?;
+/// Details every file; one bad file is reported and the others still run.
+fn detail_all(files: &[PathBuf], a: &DetailArgs) -> Result<()> {
+    anyhow::ensure!(a.out.is_none() || files.len() == 1, "--out needs exactly one input file");
     let prior = load_prior(a.model.clone())?;
+    let mut failed = 0;
+    for file in files {
+        if is_detail_output(file) {
+            eprintln!("skipping {} (an output of `unblock detail`)", file.display());
+            continue;
+        }
+        if let Err(e) = detail(&prior, file, a) {
+            eprintln!("error: {e:#}");
+            failed += 1;
+        }
+    }
+    anyhow::ensure!(failed == 0, "{failed} of {} files failed", files.len());
+    Ok(())
+}
+
+fn detail(prior: &Prior, file: &Path, a: &DetailArgs) -> Result<()> {
+    let shot = Shot::open(file)?;
+    let opts = detail_options(&shot, a)?;
+    let outs = unblock::detail::output_paths(file, a.out.as_deref(), a.samples.max(1))?;
     for (i, out) in outs.iter().enumerate() {
         let mut o = opts.clone();
         o.seed = opts.seed + i as u64;
-        let mut done = unblock::detail::detail(&prior, &shot, &o)?;
+        let mut done = unblock::detail::detail(prior, &shot, &o)?;
         done.report.output = out.display().to_string();
         done.bvh.save(out)?;
         let report = unblock::detail::report_path(out);
@@ -411,4 +441,12 @@ fn sample(out: &Path, count: usize, seed: u64, model: Option<PathBuf>, png: bool
         println!("wrote {}", p.display());
     }
     Ok(())
+}
+
+/// `x.detailed.bvh` and `x.detailed.3.bvh` are this tool's outputs, not blocking.
+fn is_detail_output(file: &Path) -> bool {
+    let name = file.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    let stem = name.strip_suffix(".bvh").unwrap_or(&name);
+    let stem = stem.rsplit_once('.').filter(|(_, n)| n.chars().all(|c| c.is_ascii_digit())).map(|(s, _)| s).unwrap_or(stem);
+    stem.ends_with(".detailed")
 }

@@ -32,8 +32,8 @@ fn to_m(p: Vec3) -> Vec3 {
     [p[0] * CM, p[1] * CM, p[2] * CM]
 }
 
-/// Index in `world_points` of each joint's End Site.
-fn end_site_point(joint: usize) -> usize {
+/// Index in [`CanonicalMotion::world_points`] of a joint's End Site (the joint must have one).
+pub fn end_site_point(joint: usize) -> usize {
     let before = CANONICAL[..joint].iter().filter(|c| c.end_site.is_some()).count();
     NUM_JOINTS + before
 }

@@ -37,8 +37,8 @@ pub fn strip_png(rows: &[Figure], columns: usize, path: &Path) -> Result<()> {
     let height = (CELL + LABEL_H) * rows.len().max(1) as u32;
     let root = BitMapBackend::new(path, (width, height)).into_drawing_area();
     root.fill(&WHITE).map_err(|e| anyhow!("{e}"))?;
-    // Oblique view: 30 degrees off the front (the canonical body faces +Z).
-    let (s, c) = 30f64.to_radians().sin_cos();
+    // Oblique view: 60 degrees off the front, so steps and kicks show (the canonical body faces +Z).
+    let (s, c) = 60f64.to_radians().sin_cos();
     let project = |p: Vec3| (p[0] * c + p[2] * s, p[1]);
     for (r, fig) in rows.iter().enumerate() {
         let top = r as u32 * (CELL + LABEL_H);

@@ -172,6 +172,9 @@ impl RigMapping {
                 (bvh, bvh_local_pose(bvh, *f), format!("frame {f}"))
             }
             BindPose::External { bvh: other, frame } => {
+                if *frame >= other.num_frames() {
+                    bail!("{}: bind frame {frame} is past the last frame of the reference take", file.display());
+                }
                 if other.joint_names() != names {
                     bail!("{}: the bind-pose file has a different hierarchy", file.display());
                 }

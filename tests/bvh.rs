@@ -329,7 +329,7 @@ fn truncated_mid_hierarchy_names_the_last_line() {
 }
 
 #[test]
-#[ignore = "bug: src/bvh.rs prescan counts the empty piece after the final newline as a line (reports line 10 of a 9-line file)"]
+
 fn truncated_mid_hierarchy_with_final_newline_names_the_last_line() {
     // The same file cut after the newline of line 9: it has 9 lines, the error is on line 9
     // (there is no line 10 in an editor).
@@ -607,7 +607,7 @@ fn write_atomic_replaces_and_leaves_no_temp_file() {
 }
 
 #[test]
-#[ignore = "bug: src/bvh.rs write_atomic does not remove its temp file when the rename (or write) fails"]
+
 fn write_atomic_failure_leaves_no_temp_file() {
     let dir = tempfile::tempdir().unwrap();
     let names = |d: &Path| -> Vec<String> {
@@ -625,7 +625,7 @@ fn write_atomic_failure_leaves_no_temp_file() {
 }
 
 #[test]
-#[ignore = "bug: src/bvh.rs Bvh::parse takes motion values from bvh_anim as f32 (12345.678901 reads as 12345.678711)"]
+
 fn motion_values_keep_f64_precision() {
     // Unwrapped rotations reach thousands of degrees in real files (cmu-daz-acrnn/salsa/27.bvh
     // has -2056.86, read back as -2056.860107); a 1e-4 round trip needs f64 values.
@@ -638,10 +638,18 @@ fn motion_values_keep_f64_precision() {
 }
 
 #[test]
-#[ignore = "bug: src/bvh.rs takes joint names from bvh_anim, which cuts them at ':' (Mixamo 'mixamorig:Hips' -> 'mixamorig')"]
+
 fn joint_names_with_colons_are_kept() {
     let text = SMALL.replace("ROOT Hips", "ROOT mixamorig:Hips").replace("JOINT Spine", "JOINT mixamorig:Spine");
     let b = parse_str(&text, "mixamo.bvh").unwrap_or_else(|e| panic!("{e}"));
     assert_eq!(b.joint_names(), vec!["mixamorig:Hips".to_string(), "mixamorig:Spine".to_string()]);
     assert!(b.to_text().contains("ROOT mixamorig:Hips\n"));
+}
+
+#[test]
+
+fn bvh_anim_errors_carry_one_line_number() {
+    let err = parse_str(&replace_line(SMALL, 8, "\t\tOFFSET 0 ten 0"), "x.bvh").unwrap_err().to_string();
+    assert!(err.starts_with("x.bvh:8: "), "{err}");
+    assert!(!err.contains(": 7:"), "a second, different line number: {err}");
 }

@@ -717,3 +717,32 @@ fn rig_without_collars_maps() {
     assert_eq!(mapping.map.source[ci("rCollar")], None);
     assert_eq!(mapping.map.source[ci("lShldr")], bvh.joint_index("mixamorig:LeftArm"));
 }
+
+#[test]
+fn bind_frame_past_the_end_is_an_error() {
+    let rig = SyntheticRig::humanoid(&mixamo());
+    let bvh = parse(&rig.bvh_text(Up::Z, 1.0, true, 3, 0.0333333), "short.bvh");
+    let err = RigMapping::new(&bvh, &BindPose::Frame(3), &RigOverrides::default(), Path::new("short.bvh")).unwrap_err();
+    let msg = format!("{err:#}");
+    assert!(msg.contains("short.bvh") && msg.contains("bind frame 3"), "{msg}");
+    // A pose with the legs up is refused as a bind pose.
+    let mut up = bvh.clone();
+    for name in ["mixamorig:LeftUpLeg", "mixamorig:RightUpLeg"] {
+        let j = &bvh.joints[bvh.joint_index(name).unwrap()];
+        up.frame_mut(1)[j.first_channel + 3] = 180.0; // Xrotation: legs turned up
+    }
+    let err = RigMapping::new(&up, &BindPose::Frame(1), &RigOverrides::default(), Path::new("up.bvh")).unwrap_err();
+    assert!(format!("{err:#}").contains("legs do not point down"), "{err:#}");
+}
+
+#[test]
+
+fn external_bind_frame_past_the_end_is_an_error() {
+    let rig = SyntheticRig::humanoid(&mixamo());
+    let bvh = parse(&rig.bvh_text(Up::Z, 1.0, true, 3, 0.0333333), "short.bvh");
+    let bind = BindPose::External { bvh: Box::new(bvh.clone()), frame: 5 };
+    let result = std::panic::catch_unwind(|| RigMapping::new(&bvh, &bind, &RigOverrides::default(), Path::new("short.bvh")).map(|_| ()));
+    let result = result.unwrap_or_else(|_| panic!("RigMapping::new panicked on an external bind frame past the end"));
+    let msg = format!("{:#}", result.unwrap_err());
+    assert!(msg.contains("short.bvh") && msg.contains('5'), "{msg}");
+}
