@@ -18,8 +18,10 @@
 //! - [`render`]: joint-position strip PNGs.
 //! - [`metrics`]: foot skating, jitter, key error, foot height / speed, Fréchet distance (FID).
 //! - [`encoder`]: the motion feature encoder FID is computed in (trained on the training split).
+//! - [`bench`]: the paper's quantitative evaluation: synthetic blocking, Table 1, ablations, timings.
 
 pub mod baselines;
+pub mod bench;
 pub mod blocking;
 pub mod bvh;
 pub mod dataset;

@@ -138,6 +138,19 @@ enum Command {
         #[arg(long)]
         png: bool,
     },
+    /// Train the motion feature encoder used for FID on the training split.
+    TrainEncoder {
+        #[arg(long)]
+        data: Option<PathBuf>,
+        #[arg(long, default_value = "models/encoder")]
+        out: PathBuf,
+        #[arg(long, default_value_t = 1500)]
+        steps: usize,
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        #[arg(long, default_value = ".cache")]
+        cache: PathBuf,
+    },
     /// Load the mocap folder onto the canonical body, cache it and print the split.
     Dataset {
         /// Mocap folder (default: $UNBLOCK_MOCAP or ../shared/mocap).
@@ -168,6 +181,7 @@ fn main() -> ExitCode {
             detail_all(&files, &args)
         }
         Command::Sample { out, count, seed, model, png } => sample(&out, count, seed, model, png),
+        Command::TrainEncoder { data, out, steps, seed, cache } => train_encoder(&data_dir(data), &cache, &out, steps, seed),
         Command::Dataset { data, cache } => dataset(&data_dir(data), &cache),
     };
     match result {
@@ -449,4 +463,14 @@ fn is_detail_output(file: &Path) -> bool {
     let stem = name.strip_suffix(".bvh").unwrap_or(&name);
     let stem = stem.rsplit_once('.').filter(|(_, n)| n.chars().all(|c| c.is_ascii_digit())).map(|(s, _)| s).unwrap_or(stem);
     stem.ends_with(".detailed")
+}
+
+fn train_encoder(data: &Path, cache: &Path, out: &Path, steps: usize, seed: u64) -> Result<()> {
+    let ds = unblock::dataset::MocapDataset::load(data, cache, false).with_context(|| format!("loading {}", data.display()))?;
+    let summary = unblock::encoder::train_encoder(&ds, out, steps, seed, true)?;
+    println!(
+        "trained the encoder {} steps in {:.0} s: loss {:.4} -> {:.4}, test {:?}, {} parameters",
+        summary.steps, summary.wall_s, summary.initial_loss, summary.final_loss, summary.test_loss, summary.params
+    );
+    Ok(())
 }

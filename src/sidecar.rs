@@ -87,18 +87,18 @@ pub const DEFAULT_SOFTMASK_WIDTH: f32 = 0.5;
 /// How the blocking constrains the sampler.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum Method {
-    /// Iterative refinement with per-joint tolerances (the paper's method).
+    /// Constraint refinement of the keys with per-joint tolerances (the paper's method).
     #[default]
     Refine,
-    /// Refinement with every tolerance treated as 1 (hard constraints).
+    /// R alone on the blocking as authored (every tolerance 1).
     NoTolerance,
-    /// Blend the sample with the blocking after sampling.
+    /// Blend R's and U's x0 predictions, R weighted by the tolerance on key frames only.
     Blend,
-    /// Soft temporal mask around each key.
+    /// As `Blend`, the weight falling linearly to 0 over the soft-mask width around each key.
     SoftMask,
-    /// Classifier-style guidance towards the keys.
+    /// U with reconstruction guidance towards the keys' posed joints.
     Guidance,
-    /// Plain in-betweening from the keys, ignoring blocking between keys.
+    /// CondMDI-style: R with the keys' posed joints imposed exactly at their frames.
     Inbetween,
 }
 
