@@ -331,15 +331,16 @@ pub fn table_methods() -> Vec<BenchMethod> {
     ]
 }
 
-/// The methods whose label or method name is in `filter` (case-insensitive; e.g.
-/// `refine c=0.5`, `softmask`, `no-tolerance`), in table order; all of them for `None`.
+/// The methods whose label or method name is in `filter` (case-insensitive, entries may also be
+/// comma-separated lists; e.g. `refine c=0.5`, `softmask`, `no-tolerance`), in table order; all
+/// of them for `None`.
 /// Unknown entries are an error listing the labels.
 pub fn select_methods(all: Vec<BenchMethod>, filter: Option<&[String]>) -> Result<Vec<BenchMethod>> {
     let Some(filter) = filter else {
         return Ok(all);
     };
     let norm = |s: &str| s.trim().to_lowercase();
-    let wanted: Vec<String> = filter.iter().map(|s| norm(s)).filter(|s| !s.is_empty()).collect();
+    let wanted: Vec<String> = filter.iter().flat_map(|s| s.split(',')).map(norm).filter(|s| !s.is_empty()).collect();
     for w in &wanted {
         if !all.iter().any(|(l, m, _)| norm(l) == *w || m.name() == w) {
             let labels: Vec<&str> = all.iter().map(|(l, _, _)| l.as_str()).collect();
@@ -1044,7 +1045,7 @@ fn draw_ablation(r: &AblationReport, png: &Path, text: bool) -> Result<()> {
     let mut builder = ChartBuilder::on(&root);
     builder.margin(20);
     if text {
-        builder.caption(format!("FID vs cost ({} clips)", r.clips), ("sans-serif", 24)).x_label_area_size(40).y_label_area_size(60);
+        builder.caption(format!("FID vs seconds per clip ({} clips; N = refinement interval in steps of 1000)", r.clips), ("sans-serif", 20)).x_label_area_size(40).y_label_area_size(60);
     }
     let mut chart = builder.build_cartesian_2d((x_lo..x_hi).log_scale(), 0f64..y_hi).map_err(|x| e(&x))?;
     if text {
@@ -1152,4 +1153,21 @@ pub fn speed_bench(prior: &Prior, shot_path: &Path, reps: usize) -> Result<Speed
         md.push_str(&format!("| {} | {} | {:.3} | {:.3} | {:.3} |\n", s.sampler.describe(), s.reps, s.median_s, s.min_s, s.max_s));
     }
     Ok(SpeedReport { file: shot_path.display().to_string(), frames, fps, seconds_of_motion: seconds, fast: fast_stats, paper: paper_stats, markdown: md })
+}
+
+/// Measured throughput of one large f32 matmul (n x n by n x n) on the CPU, GFLOP/s (median of `reps`).
+pub fn matmul_gflops(n: usize, reps: usize) -> Result<f64> {
+    use candle_core::{Device, Tensor};
+    let a = Tensor::randn(0f32, 1.0, (n, n), &Device::Cpu)?;
+    let b = Tensor::randn(0f32, 1.0, (n, n), &Device::Cpu)?;
+    let _ = a.matmul(&b)?;
+    let mut times: Vec<f64> = (0..reps.max(1))
+        .map(|_| {
+            let t = std::time::Instant::now();
+            let _ = a.matmul(&b).expect("matmul");
+            t.elapsed().as_secs_f64()
+        })
+        .collect();
+    times.sort_by(|x, y| x.total_cmp(y));
+    Ok(2.0 * (n as f64).powi(3) / times[times.len() / 2] / 1e9)
 }

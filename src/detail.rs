@@ -281,7 +281,8 @@ pub fn detail(prior: &Prior, shot: &Shot, opts: &DetailOptions) -> Result<Detail
         })
         .collect();
     let tolerances: Vec<[f32; NUM_JOINTS]> = keys.iter().map(|k| shot.key_tolerance(k, opts.tolerance)).collect();
-    let key_model_frame: Vec<i64> = keys.iter().map(|k| (k.frame as f64 * scale).round() as i64).collect();
+    // The model timeline ends at or before the file's last frame, so clamp the last key onto it.
+    let key_model_frame: Vec<i64> = keys.iter().map(|k| ((k.frame as f64 * scale).round() as i64).min(n as i64 - 1)).collect();
 
     let mut rng = ChaCha8Rng::seed_from_u64(opts.seed);
     let mut out = vec![0.0f32; n * FEATURE_DIM];

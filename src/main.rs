@@ -137,6 +137,11 @@ enum Command {
         /// Also draw a strip PNG of the samples.
         #[arg(long)]
         png: bool,
+        /// Print foot height, joint speed and jitter of the samples beside the real test clips of this mocap folder.
+        #[arg(long)]
+        compare: Option<PathBuf>,
+        #[arg(long, default_value = ".cache")]
+        cache: PathBuf,
     },
     /// Train the motion feature encoder used for FID on the training split.
     TrainEncoder {
@@ -148,6 +153,39 @@ enum Command {
         steps: usize,
         #[arg(long, default_value_t = 0)]
         seed: u64,
+        #[arg(long, default_value = ".cache")]
+        cache: PathBuf,
+    },
+    /// The paper's Table 1 on synthetic blocking from held-out mocap (or --ablations, or --speed).
+    Bench {
+        /// Folder of BVH on a supported rig, searched recursively (default: the project's test split).
+        #[arg(long)]
+        data: Option<PathBuf>,
+        #[arg(long, default_value_t = 100)]
+        clips: usize,
+        /// Methods to run, by label ("refine c=0.5") or name ("softmask"); default: all.
+        #[arg(long, num_args = 1..)]
+        methods: Option<Vec<String>>,
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Output stem: writes STEM.md and STEM.json.
+        #[arg(long, default_value = "bench/table1")]
+        out: PathBuf,
+        /// ddim (default) | ddpm
+        #[arg(long, default_value = "ddim")]
+        sampler: String,
+        /// Run the ablations (refinement interval, anchored vs running, fast vs 1000-step) instead.
+        #[arg(long)]
+        ablations: bool,
+        /// Time detailing a 3 s blocking and the model's forward / training step instead.
+        #[arg(long)]
+        speed: bool,
+        #[arg(long, default_value_t = 2)]
+        threads: usize,
+        #[arg(long)]
+        model: Option<PathBuf>,
+        #[arg(long, default_value = "models/encoder")]
+        encoder: PathBuf,
         #[arg(long, default_value = ".cache")]
         cache: PathBuf,
     },
@@ -180,8 +218,11 @@ fn main() -> ExitCode {
             let args = DetailArgs { out, method, tolerance, seed, samples, sampler, steps, refine_every, running, weight, width, no_ground_fix, model };
             detail_all(&files, &args)
         }
-        Command::Sample { out, count, seed, model, png } => sample(&out, count, seed, model, png),
+        Command::Sample { out, count, seed, model, png, compare, cache } => sample(&out, count, seed, model, png, compare, &cache),
         Command::TrainEncoder { data, out, steps, seed, cache } => train_encoder(&data_dir(data), &cache, &out, steps, seed),
+        Command::Bench { data, clips, methods, seed, out, sampler, ablations, speed, threads, model, encoder, cache } => {
+            bench(BenchArgs { data, clips, methods, seed, out, sampler, ablations, speed, threads, model, encoder, cache })
+        }
         Command::Dataset { data, cache } => dataset(&data_dir(data), &cache),
     };
     match result {
@@ -428,12 +469,13 @@ fn detail(prior: &Prior, file: &Path, a: &DetailArgs) -> Result<()> {
     Ok(())
 }
 
-fn sample(out: &Path, count: usize, seed: u64, model: Option<PathBuf>, png: bool) -> Result<()> {
+fn sample(out: &Path, count: usize, seed: u64, model: Option<PathBuf>, png: bool, compare: Option<PathBuf>, cache: &Path) -> Result<()> {
     use rand::SeedableRng;
     let prior = load_prior(model)?;
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     let window = prior.model.config().window_len;
     let mut figures = Vec::new();
+    let mut motions = Vec::new();
     for i in 0..count {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed + i as u64);
         let problem = unblock::refine::WindowProblem { valid: window, keys: vec![], carried: vec![] };
@@ -448,6 +490,20 @@ fn sample(out: &Path, count: usize, seed: u64, model: Option<PathBuf>, png: bool
         bvh.save(&path)?;
         println!("wrote {}", path.display());
         figures.push(unblock::render::Figure::canonical(&format!("sample {i} (seed {})", seed + i as u64), &motion));
+        motions.push(motion);
+    }
+    println!("| set | clips | lowest foot above floor (m) | foot contact | joint speed (m/s) | jitter (m/s^3) | foot skate |");
+    println!("|---|---|---|---|---|---|---|");
+    print_motion_stats("samples of U", &motions);
+    if let Some(data) = compare {
+        let ds = unblock::dataset::MocapDataset::load(&data, cache, false)?;
+        let real: Vec<_> = ds
+            .test_windows
+            .iter()
+            .filter(|w| w.2 == window)
+            .map(|&(t, st, v)| unblock::features::from_features(&ds.window(t, st, v, false, 0.0).0, unblock::dataset::MODEL_FPS, [0.0, 0.0]))
+            .collect();
+        print_motion_stats("real test clips", &real);
     }
     if png {
         let p = out.join("samples.png");
@@ -472,5 +528,111 @@ fn train_encoder(data: &Path, cache: &Path, out: &Path, steps: usize, seed: u64)
         "trained the encoder {} steps in {:.0} s: loss {:.4} -> {:.4}, test {:?}, {} parameters",
         summary.steps, summary.wall_s, summary.initial_loss, summary.final_loss, summary.test_loss, summary.params
     );
+    Ok(())
+}
+
+fn print_motion_stats(label: &str, motions: &[unblock::retarget::CanonicalMotion]) {
+    use unblock::metrics;
+    let n = motions.len().max(1) as f64;
+    let mean = |f: &dyn Fn(&unblock::retarget::CanonicalMotion) -> f64| motions.iter().map(f).sum::<f64>() / n;
+    println!(
+        "| {label} | {} | {:.3} | {:.2} | {:.2} | {:.1} | {:.3} |",
+        motions.len(),
+        mean(&|m| metrics::foot_height_stats(m).mean_lowest_m),
+        mean(&|m| metrics::foot_height_stats(m).contact_fraction),
+        mean(&metrics::mean_joint_speed),
+        mean(&metrics::jitter),
+        mean(&metrics::foot_skate)
+    );
+}
+
+struct BenchArgs {
+    data: Option<PathBuf>,
+    clips: usize,
+    methods: Option<Vec<String>>,
+    seed: u64,
+    out: PathBuf,
+    sampler: String,
+    ablations: bool,
+    speed: bool,
+    threads: usize,
+    model: Option<PathBuf>,
+    encoder: PathBuf,
+    cache: PathBuf,
+}
+
+fn bench(a: BenchArgs) -> Result<()> {
+    use unblock::bench;
+    let model_dir = match a.model {
+        Some(m) => m,
+        None => Prior::find_default()?,
+    };
+    let sampler = match a.sampler.as_str() {
+        "ddim" => SamplerConfig::fast(),
+        "ddpm" => SamplerConfig::paper(),
+        other => anyhow::bail!("--sampler must be ddim or ddpm, not {other:?}"),
+    };
+    if a.speed {
+        return speed(&model_dir, &a.out, &a.cache, a.data.as_deref());
+    }
+    let opts = bench::BenchOptions {
+        data: a.data,
+        cache: a.cache,
+        clips: a.clips,
+        methods: a.methods,
+        seed: a.seed,
+        sampler,
+        model_dir,
+        encoder_dir: a.encoder,
+        out_stem: a.out.clone(),
+        progress: true,
+        threads: a.threads.max(1),
+    };
+    let started = std::time::Instant::now();
+    if a.ablations {
+        let report = bench::run_ablations(&opts, a.clips)?;
+        println!("{}", bench::ablation_markdown(&report));
+    } else {
+        let report = bench::run_bench(&opts)?;
+        println!("{}", bench::markdown(&report));
+        println!("{}", bench::ratios(&report));
+    }
+    println!("wrote {}.md and {}.json in {:.0} s", a.out.display(), a.out.display(), started.elapsed().as_secs_f64());
+    Ok(())
+}
+
+/// Model forward / training step against the machine's matmul throughput, and detailing time
+/// for a 3 s synthetic blocking from held-out mocap, fast vs 1000-step sampler.
+fn speed(model_dir: &Path, out: &Path, cache: &Path, data: Option<&Path>) -> Result<()> {
+    use unblock::bench;
+    let prior = Prior::load(model_dir)?;
+    let cfg = prior.model.config().clone();
+    let single = unblock::train::measure_speed(&cfg, 50)?;
+    let peak1 = bench::matmul_gflops(512, 9)?;
+    let clip = bench::real_clips(data, cache, 1, 0)?;
+    let case = bench::make_cases(&clip, 0).remove(0);
+    let dir = std::env::temp_dir().join(format!("unblock-speed-{}", std::process::id()));
+    let shot = bench::write_case(&case, &dir, "speed_case", 0.85, Some(0))?;
+    let report = bench::speed_bench(&prior, &shot, 15)?;
+    let _ = std::fs::remove_dir_all(&dir);
+    let mut md = String::new();
+    md.push_str("## Model\n\n| | value |\n|---|---|\n");
+    md.push_str(&format!("| parameters | {} |\n| matmul FLOPs per batch-1 forward | {:.1} M |\n", single.params, single.flops_per_forward as f64 / 1e6));
+    md.push_str(&format!(
+        "| batch-1 forward (median) | {:.2} ms = {:.1} GFLOP/s |\n| batch-64 training step (median) | {:.0} ms = {:.1} GFLOP/s |\n",
+        single.forward_ms_median, single.gflops_forward, single.train_step_ms_median, single.gflops_train
+    ));
+    md.push_str(&format!("| 512x512x512 f32 matmul, this machine | {peak1:.1} GFLOP/s |\n"));
+    md.push_str(&format!(
+        "| forward / matmul peak | {:.0}% |\n| training step / matmul peak | {:.0}% |\n\n",
+        100.0 * single.gflops_forward / peak1,
+        100.0 * single.gflops_train / peak1
+    ));
+    md.push_str(&format!("(threads: RAYON_NUM_THREADS={})\n\n## Detailing a 3 s blocking\n\n", std::env::var("RAYON_NUM_THREADS").unwrap_or_default()));
+    md.push_str(&report.markdown);
+    println!("{md}");
+    let path = bench::with_ext(out, "md");
+    unblock::bvh::write_atomic(&path, md.as_bytes())?;
+    println!("wrote {}", path.display());
     Ok(())
 }
