@@ -209,7 +209,7 @@ pub fn write_case(case: &Case, dir: &Path, name: &str, tolerance: f32, seed: Opt
         let posed: Vec<String> = (0..NUM_JOINTS).filter(|&j| k.posed[j]).map(|j| format!("\"{}\"", CANONICAL[j].name)).collect();
         toml.push_str(&format!("\n[[key]]\nframe = {}  # taken from frame {} ({:+})\nposed = [{}]\n", k.frame, k.source, k.shift(), posed.join(", ")));
     }
-    crate::bvh::write_atomic(&crate::sidecar::Sidecar::path_for(&bvh_path), toml.as_bytes())?;
+    crate::atomic::write(&crate::sidecar::Sidecar::path_for(&bvh_path), toml.as_bytes())?;
     Ok(bvh_path)
 }
 
@@ -718,8 +718,8 @@ pub fn run_bench_with(opts: &BenchOptions, prior: &Prior, encoder: &MotionEncode
     };
     let table = markdown(&report);
     let md = format!("{table}\n{}", ratios(&report));
-    crate::bvh::write_atomic(&with_ext(&opts.out_stem, "md"), md.as_bytes())?;
-    crate::bvh::write_atomic(&with_ext(&opts.out_stem, "json"), serde_json::to_string_pretty(&report)?.as_bytes())?;
+    crate::atomic::write(&with_ext(&opts.out_stem, "md"), md.as_bytes())?;
+    crate::atomic::write(&with_ext(&opts.out_stem, "json"), serde_json::to_string_pretty(&report)?.as_bytes())?;
     print!("{table}");
     Ok(report)
 }
@@ -980,8 +980,8 @@ pub fn run_ablations_with(opts: &BenchOptions, prior: &Prior, encoder: &MotionEn
         rows,
     };
     let md = ablation_markdown(&report);
-    crate::bvh::write_atomic(&with_ext(&opts.out_stem, "md"), md.as_bytes())?;
-    crate::bvh::write_atomic(&with_ext(&opts.out_stem, "json"), serde_json::to_string_pretty(&report)?.as_bytes())?;
+    crate::atomic::write(&with_ext(&opts.out_stem, "md"), md.as_bytes())?;
+    crate::atomic::write(&with_ext(&opts.out_stem, "json"), serde_json::to_string_pretty(&report)?.as_bytes())?;
     plot_ablation(&report, &with_ext(&opts.out_stem, "png"))?;
     print!("{md}");
     Ok(report)

@@ -439,5 +439,5 @@ fn write_cache(path: &Path, takes: &[Take]) -> Result<()> {
             bytes.extend_from_slice(&v.to_le_bytes());
         }
     }
-    crate::bvh::write_atomic(path, &bytes)
+    crate::atomic::write(path, &bytes)
 }

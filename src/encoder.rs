@@ -325,15 +325,6 @@ fn scaled_foot(raw: &[f32], scale: &[f32]) -> Vec<f32> {
     f
 }
 
-fn write_atomic(path: &Path, write: impl FnOnce(&Path) -> Result<()>) -> Result<()> {
-    let dir = path.parent().unwrap_or_else(|| Path::new("."));
-    let name = path.file_name().context("path has no file name")?.to_string_lossy();
-    let tmp = dir.join(format!(".{name}.tmp{}", std::process::id()));
-    write(&tmp).with_context(|| format!("writing {}", tmp.display()))?;
-    std::fs::rename(&tmp, path).with_context(|| format!("renaming onto {}", path.display()))?;
-    Ok(())
-}
-
 fn scale_tensor(v: &[f32], d: usize) -> Result<Tensor> {
     if v.len() != d {
         bail!("difference scale has {} values, expected {d}", v.len());
@@ -384,9 +375,9 @@ impl MotionEncoder {
     pub fn save(&self, dir: &Path) -> Result<()> {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
         let map: HashMap<String, Tensor> = self.params.iter().map(|(k, t)| Ok((k.clone(), t.detach().copy()?))).collect::<Result<_>>()?;
-        write_atomic(&dir.join(ENCODER_FILE), |tmp| Ok(candle_core::safetensors::save(&map, tmp)?))?;
+        crate::atomic::write_with(&dir.join(ENCODER_FILE), |tmp| Ok(candle_core::safetensors::save(&map, tmp)?))?;
         let json = serde_json::to_string_pretty(&self.meta)?;
-        write_atomic(&dir.join(ENCODER_CONFIG_FILE), |tmp| Ok(std::fs::write(tmp, json)?))
+        crate::atomic::write_with(&dir.join(ENCODER_CONFIG_FILE), |tmp| Ok(std::fs::write(tmp, json)?))
     }
 
     /// Reads an encoder written by [`MotionEncoder::save`] / [`train_encoder`].

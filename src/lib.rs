@@ -1,6 +1,7 @@
 //! unblock: turn rough BVH blocking into detailed animation with a small CPU diffusion model.
 //!
 //! Module map (one concept each):
+//! - [`atomic`]: atomic file writes (temp file + rename).
 //! - [`bvh`]: BVH text in and out (parse via `bvh_anim`, own writer), input validation.
 //! - [`kinematics`]: Euler / matrix / quaternion / 6D rotations, forward kinematics.
 //! - [`skeleton`]: the canonical 19-joint body and the rig-name mapping tables.
@@ -20,6 +21,7 @@
 //! - [`encoder`]: the motion feature encoder FID is computed in (trained on the training split).
 //! - [`bench`]: the paper's quantitative evaluation: synthetic blocking, Table 1, ablations, timings.
 
+pub mod atomic;
 pub mod baselines;
 pub mod bench;
 pub mod blocking;

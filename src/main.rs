@@ -459,7 +459,7 @@ fn detail(prior: &Prior, file: &Path, a: &DetailArgs) -> Result<()> {
         done.report.output = out.display().to_string();
         done.bvh.save(out)?;
         let report = unblock::detail::report_path(out);
-        unblock::bvh::write_atomic(&report, serde_json::to_string_pretty(&done.report)?.as_bytes())?;
+        unblock::atomic::write(&report, serde_json::to_string_pretty(&done.report)?.as_bytes())?;
         println!("wrote {} ({:.2} s, {} keys)", out.display(), done.report.timing.total_s, done.report.keys.len());
         for k in &done.report.keys {
             println!("  key {:>5} -> {:>5} ({:+} frames), key error {:.3} m", k.authored_frame, k.detailed_frame, k.shift_frames, k.key_error_m);
@@ -632,7 +632,7 @@ fn speed(model_dir: &Path, out: &Path, cache: &Path, data: Option<&Path>) -> Res
     md.push_str(&report.markdown);
     println!("{md}");
     let path = bench::with_ext(out, "md");
-    unblock::bvh::write_atomic(&path, md.as_bytes())?;
+    unblock::atomic::write(&path, md.as_bytes())?;
     println!("wrote {}", path.display());
     Ok(())
 }

@@ -460,7 +460,7 @@ impl Denoiser {
     pub fn save(&self, dir: &Path) -> anyhow::Result<()> {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
         let map: HashMap<String, Tensor> = self.params.iter().cloned().collect();
-        write_atomic(&dir.join(MODEL_FILE), |tmp| {
+        crate::atomic::write_with(&dir.join(MODEL_FILE), |tmp| {
             candle_core::safetensors::save(&map, tmp)?;
             Ok(())
         })?;
@@ -471,7 +471,7 @@ impl Denoiser {
             schedule: self.meta.schedule.clone(),
         };
         let json = serde_json::to_string_pretty(&saved)?;
-        write_atomic(&dir.join(CONFIG_FILE), |tmp| {
+        crate::atomic::write_with(&dir.join(CONFIG_FILE), |tmp| {
             Ok(std::fs::write(tmp, &json)?)
         })?;
         Ok(())
@@ -563,19 +563,3 @@ fn set_param(t: &Tensor, value: &Tensor) -> candle_core::Result<()> {
     var.set(value)
 }
 
-/// Writes `path` by writing a temp file in the same directory and renaming it over,
-/// so a kill mid-write never leaves a truncated file behind.
-pub fn write_atomic(
-    path: &Path,
-    write: impl FnOnce(&Path) -> anyhow::Result<()>,
-) -> anyhow::Result<()> {
-    let dir = path.parent().unwrap_or_else(|| Path::new("."));
-    let name = path
-        .file_name()
-        .context("path has no file name")?
-        .to_string_lossy();
-    let tmp = dir.join(format!(".{name}.tmp{}", std::process::id()));
-    write(&tmp).with_context(|| format!("writing {}", tmp.display()))?;
-    std::fs::rename(&tmp, path).with_context(|| format!("renaming onto {}", path.display()))?;
-    Ok(())
-}

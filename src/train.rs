@@ -55,7 +55,8 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 use crate::diffusion::{randn_tensor, Schedule, ScheduleConfig};
-use crate::model::{write_atomic, Denoiser, ModelConfig, ModelMeta, MODEL_FILE};
+use crate::atomic::write_with as write_atomic;
+use crate::model::{Denoiser, ModelConfig, ModelMeta, MODEL_FILE};
 
 pub const OPTIMIZER_FILE: &str = "optimizer.safetensors";
 pub const STATE_FILE: &str = "train_state.json";

@@ -5,47 +5,20 @@
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
-use rand::{Rng, SeedableRng};
-use rand_chacha::ChaCha8Rng;
 use unblock::bench::*;
 use unblock::dataset::{MocapDataset, Take, MODEL_FPS, WINDOW};
 use unblock::detail::{Prior, Shot};
 use unblock::diffusion::{Schedule, ScheduleConfig};
 use unblock::encoder::{fit_encoder, EncoderConfig, EncoderTrainOptions, MotionEncoder};
 use unblock::features::{self, rot_offset, Normalizer, FEATURE_DIM};
-use unblock::kinematics::{axis_rotation, mat_mul, IDENTITY};
 use unblock::model::{Denoiser, ModelConfig};
 use unblock::refine::{MethodParams, SamplerConfig};
 use unblock::retarget::{BindPose, CanonicalMotion, RigMapping, RigOverrides};
 use unblock::skeleton::{self, IMPORTANT_JOINTS, NUM_JOINTS};
 
-/// A walk-like cycle: every joint swings about x and z (at least 5 degrees about x, so posed
-/// joints are visibly rotated), the hip turns slowly and the root moves forward.
-fn synthetic_motion(take: u64, frames: usize, fps: f64) -> CanonicalMotion {
-    let mut rng = ChaCha8Rng::seed_from_u64(take);
-    let omega = rng.gen_range(4.0..8.0);
-    let amp: Vec<(f64, f64, f64, f64)> =
-        (0..NUM_JOINTS).map(|_| (rng.gen_range(10.0..30.0), rng.gen_range(0.0..6.28), rng.gen_range(0.0..10.0), rng.gen_range(0.0..6.28))).collect();
-    let turn = rng.gen_range(-20.0..20.0);
-    let speed = omega * 20.0;
-    let mut rot = Vec::with_capacity(frames);
-    let mut root = Vec::with_capacity(frames);
-    for f in 0..frames {
-        let t = f as f64 / fps;
-        let mut r = [IDENTITY; NUM_JOINTS];
-        for (j, m) in r.iter_mut().enumerate() {
-            let (ax, px, az, pz) = amp[j];
-            // Offset keeps the x swing away from zero: 5..(ax + 5) degrees.
-            *m = mat_mul(&axis_rotation(0, 5.0 + ax * (0.5 + 0.5 * (omega * t + px).sin())), &axis_rotation(2, az * (omega * t + pz).sin()));
-        }
-        let yaw = turn * t;
-        r[0] = mat_mul(&axis_rotation(1, yaw), &r[0]);
-        let (s, c) = yaw.to_radians().sin_cos();
-        root.push([speed * t * s, 85.0 + 3.0 * (2.0 * omega * t).sin(), speed * t * c]);
-        rot.push(r);
-    }
-    CanonicalMotion { fps, rot, root }
-}
+mod common;
+use common::synthetic_motion;
+
 
 const TAKES: u64 = 4;
 const FRAMES: usize = 120;

@@ -3,22 +3,14 @@
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use unblock::bvh::{write_atomic, Bvh, Channel};
+use unblock::atomic::write as write_atomic;
+use unblock::bvh::{Bvh, Channel};
 
 // ---------------------------------------------------------------------------------------------
 // helpers
 
-fn mocap_dir() -> Option<PathBuf> {
-    let dir = std::env::var_os("UNBLOCK_MOCAP")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/mocap"));
-    if dir.is_dir() {
-        Some(dir)
-    } else {
-        eprintln!("skipped: mocap folder not found (set UNBLOCK_MOCAP)");
-        None
-    }
-}
+use common::mocap_dir;
+mod common;
 
 fn bvh_files(dir: &Path) -> Vec<PathBuf> {
     let mut out = Vec::new();

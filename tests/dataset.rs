@@ -21,17 +21,8 @@ use unblock::train::{BatchSource, Split};
 const STD_FLOOR: f32 = 0.02;
 const MANIFEST_TEXT: &str = include_str!("../data/mocap.toml");
 
-fn mocap_dir() -> Option<PathBuf> {
-    let dir = std::env::var_os("UNBLOCK_MOCAP")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/mocap"));
-    if dir.is_dir() {
-        Some(dir)
-    } else {
-        eprintln!("skipped: mocap folder not found (set UNBLOCK_MOCAP)");
-        None
-    }
-}
+use common::mocap_dir;
+mod common;
 
 /// The whole dataset, loaded once per test binary through a temporary cache (removed after).
 fn dataset() -> Option<&'static MocapDataset> {

@@ -8,36 +8,14 @@ use rand_chacha::ChaCha8Rng;
 use unblock::dataset::{MocapDataset, Take, MODEL_FPS, WINDOW};
 use unblock::encoder::*;
 use unblock::features::{to_features, FEATURE_DIM};
-use unblock::kinematics::{axis_rotation, mat_mul, IDENTITY};
+use unblock::kinematics::{axis_rotation, mat_mul};
 use unblock::metrics::frechet_distance;
 use unblock::retarget::CanonicalMotion;
-use unblock::skeleton::NUM_JOINTS;
 
-/// A walk-like cycle: every joint swings about x and z with take-specific amplitude and phase,
-/// the hip turns slowly and the root moves forward at a speed tied to the cycle frequency.
+mod common;
+
 fn synthetic_motion(take: u64, frames: usize) -> CanonicalMotion {
-    let mut rng = ChaCha8Rng::seed_from_u64(take);
-    let omega = rng.gen_range(4.0..8.0); // rad/s
-    let amp: Vec<(f64, f64, f64, f64)> =
-        (0..NUM_JOINTS).map(|_| (rng.gen_range(5.0..30.0), rng.gen_range(0.0..6.28), rng.gen_range(0.0..10.0), rng.gen_range(0.0..6.28))).collect();
-    let turn = rng.gen_range(-20.0..20.0); // degrees per second
-    let speed = omega * 20.0; // cm/s
-    let mut rot = Vec::with_capacity(frames);
-    let mut root = Vec::with_capacity(frames);
-    for f in 0..frames {
-        let t = f as f64 / MODEL_FPS;
-        let mut r = [IDENTITY; NUM_JOINTS];
-        for (j, m) in r.iter_mut().enumerate() {
-            let (ax, px, az, pz) = amp[j];
-            *m = mat_mul(&axis_rotation(0, ax * (omega * t + px).sin()), &axis_rotation(2, az * (omega * t + pz).sin()));
-        }
-        let yaw = turn * t;
-        r[0] = mat_mul(&axis_rotation(1, yaw), &r[0]);
-        let (s, c) = yaw.to_radians().sin_cos();
-        root.push([speed * t * s, 85.0 + 3.0 * (2.0 * omega * t).sin(), speed * t * c]);
-        rot.push(r);
-    }
-    CanonicalMotion { fps: MODEL_FPS, rot, root }
+    common::synthetic_motion(take, frames, MODEL_FPS)
 }
 
 const TAKES: u64 = 6;

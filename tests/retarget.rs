@@ -1,7 +1,7 @@
 //! Rig <-> canonical body: real clips of the three mocap rigs and synthetic Mixamo, Blender and
 //! SMPL rigs (Z up, metres, A-pose, six channels per joint).
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use unblock::bvh::Bvh;
 use unblock::kinematics::{bvh_world_positions, dot, mat_vec, norm, normalize, sub, Vec3};
@@ -11,17 +11,8 @@ use unblock::skeleton::{self, CANONICAL, NUM_JOINTS};
 // ---------------------------------------------------------------------------------------------
 // helpers
 
-fn mocap_dir() -> Option<PathBuf> {
-    let dir = std::env::var_os("UNBLOCK_MOCAP")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/mocap"));
-    if dir.is_dir() {
-        Some(dir)
-    } else {
-        eprintln!("skipped: mocap folder not found (set UNBLOCK_MOCAP)");
-        None
-    }
-}
+use common::mocap_dir;
+mod common;
 
 fn load(dir: &Path, rel: &str) -> Bvh {
     let path = dir.join(rel);
