@@ -11,12 +11,12 @@
 //! R and U are one network (U = the learned null condition); when both run they share one batch.
 
 use anyhow::Result;
-use candle_core::{DType, Device, Tensor};
+use candle_core::{Device, Tensor};
 use rand_chacha::ChaCha8Rng;
 
 use crate::baselines;
 use crate::diffusion::{self, Schedule};
-use crate::features::{self, Normalizer, FEATURE_DIM, ROOT_DIMS};
+use crate::features::{self, Normalizer, FEATURE_DIM};
 use crate::kinematics::{mat_to_6d, sixd_to_mat};
 use crate::model::Denoiser;
 use crate::skeleton::NUM_JOINTS;
@@ -252,6 +252,11 @@ pub fn sample_window(
     let one = Tensor::new(&[1f32], &Device::Cpu)?;
     let zero = Tensor::new(&[0f32], &Device::Cpu)?;
     let both_keep = Tensor::new(&[1f32, 0.0], &Device::Cpu)?;
+    // Exact constraints on x̂₀: CondMDI's key imputation, and a long shot's carried frames.
+    let constrain = |x0: Tensor| -> Result<Tensor> {
+        let x0 = if matches!(method, MethodParams::Inbetween) { masks.impose_keys(&x0)? } else { x0 };
+        masks.impose_carried(&x0)
+    };
 
     let mut denoise = |x_t: &Tensor, step: usize, t: usize| -> Result<Tensor> {
         let tt = Tensor::new(&[t as f32], &Device::Cpu)?;
@@ -276,8 +281,7 @@ pub fn sample_window(
             MethodParams::Guidance { w } => masks.guided_x0(model, x_t, t, w, &zero)?,
             MethodParams::Prior => model.forward(x_t, &tt, None, &zero)?,
         };
-        let x0 = if matches!(method, MethodParams::Inbetween) { masks.impose_keys(&x0)? } else { x0 };
-        masks.impose_carried(&x0)
+        constrain(x0)
     };
 
     let x_start = diffusion::randn_tensor(rng, &[1, frames, FEATURE_DIM])?;
@@ -288,7 +292,7 @@ pub fn sample_window(
         }
         SamplerKind::Ddpm => diffusion::ddpm_sample(sched, x_start, sched.timesteps() - 1, rng, &mut denoise)?,
     };
-    let out = masks.impose_carried(&if matches!(method, MethodParams::Inbetween) { masks.impose_keys(&out)? } else { out })?;
+    let out = constrain(out)?;
     let mut rows = raw(norm, &out)?;
     rows.truncate(problem.valid * FEATURE_DIM);
     for row in rows.chunks_mut(FEATURE_DIM) {
@@ -320,10 +324,7 @@ pub fn shift_root(rows: &mut [f32], dx: f32, dz: f32) {
     }
 }
 
-#[allow(dead_code)]
-const _: () = assert!(ROOT_DIMS == 3);
-
-/// A tensor of ones/zeros as f32 (helper for masks).
+/// A [1, frames, FEATURE_DIM] tensor (masks and their target values).
 pub(crate) fn mask_tensor(values: Vec<f32>, frames: usize) -> Result<Tensor> {
-    Ok(Tensor::from_vec(values, (1, frames, FEATURE_DIM), &Device::Cpu)?.to_dtype(DType::F32)?)
+    Ok(Tensor::from_vec(values, (1, frames, FEATURE_DIM), &Device::Cpu)?)
 }
