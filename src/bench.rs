@@ -1025,61 +1025,92 @@ pub fn plot_ablation(r: &AblationReport, png: &Path) -> Result<()> {
     Ok(())
 }
 
+/// One quality measure of an ablation row for the plot: (value, interval low, interval high).
+type Measure = fn(&AblationRow) -> (f64, f64, f64);
+
 fn draw_ablation(r: &AblationReport, png: &Path, text: bool) -> Result<()> {
     use plotters::prelude::*;
+    let root = BitMapBackend::new(png, (1400, 560)).into_drawing_area();
+    root.fill(&WHITE).map_err(|x| anyhow::anyhow!("{x}"))?;
+    let (left, right) = root.split_horizontally(700);
+    let fid: Measure = |p| (p.fid, p.fid_lo, p.fid_hi);
+    let jitter: Measure = |p| (p.jitter, p.jitter, p.jitter);
+    draw_ablation_panel(&left, r, "FID", fid, text)?;
+    draw_ablation_panel(&right, r, "Jitter (m/s^3)", jitter, text)?;
+    root.present().map_err(|x| anyhow::anyhow!("writing {}: {x}", png.display()))?;
+    Ok(())
+}
+
+fn draw_ablation_panel(
+    area: &plotters::drawing::DrawingArea<plotters::prelude::BitMapBackend, plotters::coord::Shift>,
+    r: &AblationReport,
+    name: &str,
+    measure: Measure,
+    text: bool,
+) -> Result<()> {
+    use plotters::prelude::*;
     let e = |e: &dyn std::fmt::Display| anyhow::anyhow!("{e}");
-    let pts: Vec<&AblationRow> = r.rows.iter().filter(|x| x.fid.is_finite() && x.seconds_per_clip > 0.0).collect();
+    let pts: Vec<&AblationRow> = r.rows.iter().filter(|x| measure(x).0.is_finite() && x.seconds_per_clip > 0.0).collect();
     let (mut x_lo, mut x_hi, mut y_hi) = (f64::INFINITY, 0.0f64, 0.0f64);
     for p in &pts {
         x_lo = x_lo.min(p.seconds_per_clip);
         x_hi = x_hi.max(p.seconds_per_clip);
-        y_hi = y_hi.max(p.fid_hi.max(p.fid));
+        let (v, _, hi) = measure(p);
+        y_hi = y_hi.max(hi.max(v));
     }
     if pts.is_empty() {
         (x_lo, x_hi, y_hi) = (0.1, 1.0, 1.0);
     }
     let (x_lo, x_hi) = (x_lo * 0.7, (x_hi * 1.5).max(x_lo * 2.0));
     let y_hi = if y_hi > 0.0 { y_hi * 1.15 } else { 1.0 };
-    let root = BitMapBackend::new(png, (900, 600)).into_drawing_area();
-    root.fill(&WHITE).map_err(|x| e(&x))?;
-    let mut builder = ChartBuilder::on(&root);
+    let mut builder = ChartBuilder::on(area);
     builder.margin(20);
     if text {
-        builder.caption(format!("FID vs seconds per clip ({} clips; N = refinement interval in steps of 1000)", r.clips), ("sans-serif", 20)).x_label_area_size(40).y_label_area_size(60);
+        builder
+            .caption(format!("{name} vs seconds per clip ({} clips; N of 1000)", r.clips), ("sans-serif", 18))
+            .x_label_area_size(40)
+            .y_label_area_size(60);
     }
     let mut chart = builder.build_cartesian_2d((x_lo..x_hi).log_scale(), 0f64..y_hi).map_err(|x| e(&x))?;
     if text {
-        chart.configure_mesh().x_desc("seconds per clip").y_desc("FID").draw().map_err(|x| e(&x))?;
+        chart
+            .configure_mesh()
+            .x_desc("seconds per clip (log)")
+            .y_desc(name)
+            .x_label_formatter(&|v| format!("{v:.2}"))
+            .y_label_formatter(&|v| format!("{v:.0}"))
+            .draw()
+            .map_err(|x| e(&x))?;
     } else {
         chart.configure_mesh().disable_x_mesh().disable_y_mesh().x_labels(0).y_labels(0).draw().map_err(|x| e(&x))?;
     }
     for (c, color) in [(ABLATION_TOLERANCES[0], BLUE), (ABLATION_TOLERANCES[1], RED)] {
         let mine: Vec<&&AblationRow> = pts.iter().filter(|p| (p.c - c).abs() < 1e-6).collect();
-        let line: Vec<(f64, f64)> = mine.iter().filter(|p| p.group == "interval").map(|p| (p.seconds_per_clip, p.fid)).collect();
+        let line: Vec<(f64, f64)> = mine.iter().filter(|p| p.group == "interval").map(|p| (p.seconds_per_clip, measure(p).0)).collect();
         let series = chart.draw_series(LineSeries::new(line, color.mix(0.5))).map_err(|x| e(&x))?;
         if text {
             series.label(format!("c = {c}")).legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color));
         }
         for p in &mine {
-            let at = (p.seconds_per_clip, p.fid);
+            let (v, lo, hi) = measure(p);
+            let at = (p.seconds_per_clip, v);
             chart.draw_series(std::iter::once(Circle::new(at, 5, color.filled()))).map_err(|x| e(&x))?;
-            chart
-                .draw_series(std::iter::once(PathElement::new(vec![(at.0, p.fid_lo.max(0.0)), (at.0, p.fid_hi)], color.mix(0.4))))
-                .map_err(|x| e(&x))?;
+            if hi > lo {
+                chart.draw_series(std::iter::once(PathElement::new(vec![(at.0, lo.max(0.0)), (at.0, hi)], color.mix(0.4)))).map_err(|x| e(&x))?;
+            }
             if text {
-                let name = match p.group.as_str() {
+                let label = match p.group.as_str() {
                     "interval" => format!("N={}", p.interval_of_1000),
                     "ddpm" => format!("DDPM N={}", p.interval_of_1000),
                     _ => "running".to_string(),
                 };
-                chart.draw_series(std::iter::once(Text::new(name, at, ("sans-serif", 14).into_font().color(&color)))).map_err(|x| e(&x))?;
+                chart.draw_series(std::iter::once(Text::new(label, at, ("sans-serif", 13).into_font().color(&color)))).map_err(|x| e(&x))?;
             }
         }
     }
     if text {
         chart.configure_series_labels().background_style(WHITE.mix(0.8)).border_style(BLACK).draw().map_err(|x| e(&x))?;
     }
-    root.present().map_err(|x| e(&x))?;
     Ok(())
 }
 
