@@ -656,12 +656,22 @@ pub fn run_bench(opts: &BenchOptions) -> Result<BenchReport> {
     run_bench_with(opts, &prior, &encoder, &clips, &train)
 }
 
+/// Where the benchmark writes its synthetic blocking cases: `STEM_cases/`.
+pub fn cases_dir(stem: &Path) -> PathBuf {
+    PathBuf::from(format!("{}_cases", stem.display()))
+}
+
 /// Table 1 on given clips: `train` are the real training-split windows for the FID floor
 /// (raw, same shape as the clips). Writes `STEM.md` and `STEM.json` and prints the table.
 pub fn run_bench_with(opts: &BenchOptions, prior: &Prior, encoder: &MotionEncoder, clips: &[Vec<f32>], train: &[Vec<f32>]) -> Result<BenchReport> {
     check_inputs(prior, encoder, clips)?;
     let methods = select_methods(table_methods(), opts.methods.as_deref())?;
     let cases = make_cases(clips, opts.seed);
+    // Every case as BVH + sidecar, so any row's input can be opened and re-run with `unblock detail`.
+    let cases_dir = cases_dir(&opts.out_stem);
+    for (i, case) in cases.iter().enumerate() {
+        write_case(case, &cases_dir, &format!("case_{i:03}"), 0.5, Some(opts.seed + i as u64))?;
+    }
     let real_emb = embed_windows(encoder, clips)?;
     let configs: Vec<EvalConfig> = methods.iter().map(|(l, m, c)| EvalConfig { label: l.clone(), method: *m, c: *c, sampler: opts.sampler }).collect();
     let evaluated = evaluate(prior, encoder, &cases, &real_emb, &configs, opts.seed, opts.threads, opts.progress)?;
