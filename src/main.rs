@@ -77,6 +77,9 @@ enum Command {
         size: String,
         #[arg(long, default_value_t = 500)]
         checkpoint_every: usize,
+        /// Share of training samples that train U (the null condition) instead of R.
+        #[arg(long, default_value_t = 0.15)]
+        cond_drop: f32,
         #[arg(long, default_value = ".cache")]
         cache: PathBuf,
     },
@@ -211,8 +214,8 @@ fn main() -> ExitCode {
         Command::Inspect { file } => inspect(&file),
         Command::Template { out, frames, fps } => template(&out, frames, fps),
         Command::Render { files, out, columns, range, body_only } => render(&files, &out, columns, range, body_only),
-        Command::Train { data, out, steps, resume, stop_after, batch, lr, seed, size, checkpoint_every, cache } => {
-            train(&data_dir(data), &cache, &out, steps, resume, stop_after, batch, lr, seed, &size, checkpoint_every)
+        Command::Train { data, out, steps, resume, stop_after, batch, lr, seed, size, checkpoint_every, cond_drop, cache } => {
+            train(&data_dir(data), &cache, &out, steps, resume, stop_after, batch, lr, seed, &size, checkpoint_every, cond_drop)
         }
         Command::Detail { files, out, method, tolerance, seed, samples, sampler, steps, refine_every, running, weight, width, no_ground_fix, model } => {
             let args = DetailArgs { out, method, tolerance, seed, samples, sampler, steps, refine_every, running, weight, width, no_ground_fix, model };
@@ -339,7 +342,9 @@ fn train(
     seed: u64,
     size: &str,
     checkpoint_every: usize,
+    cond_drop: f32,
 ) -> Result<()> {
+    anyhow::ensure!((0.0..=1.0).contains(&cond_drop), "--cond-drop must be in [0, 1]");
     use unblock::dataset::{MocapDataset, WINDOW};
     use unblock::features::FEATURE_DIM;
     use unblock::model::ModelConfig;
@@ -357,6 +362,7 @@ fn train(
     opts.lr = lr;
     opts.seed = seed;
     opts.checkpoint_every = checkpoint_every;
+    opts.cond_drop = cond_drop;
     let summary = unblock::train::train(&ds, &opts)?;
     let log = out.join(unblock::train::LOG_FILE);
     unblock::train::plot_loss(&log, &out.join("loss.png"))?;
