@@ -114,6 +114,9 @@ pub struct SampledWindow {
     pub refined_keys: Vec<Vec<f32>>,
 }
 
+/// Distance added per frame away from the authored frame when matching a key (squared 6D units).
+const TIE_BREAK: f32 = 1e-4;
+
 /// U's search range around a key's authored frame: ±0.5 s at 20 fps (the paper's ±10 frames).
 pub const SEARCH_FRAMES: i64 = 10;
 
@@ -153,8 +156,9 @@ pub fn best_match(key: &ModelKey, rows: &[f32], valid: usize, search: i64) -> us
     let mut best = key.frame.clamp(0, valid as i64 - 1) as usize;
     let mut best_d = f32::MAX;
     for f in lo..=hi {
+        // A tiny pull towards the authored frame settles near-ties (a held pose matches many frames).
+        let d = key_distance(key, &rows[f as usize * FEATURE_DIM..(f as usize + 1) * FEATURE_DIM]) + TIE_BREAK * (f - key.frame).abs() as f32;
         let f = f as usize;
-        let d = key_distance(key, &rows[f * FEATURE_DIM..(f + 1) * FEATURE_DIM]);
         if d < best_d {
             best_d = d;
             best = f;
