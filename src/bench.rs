@@ -216,11 +216,6 @@ pub fn write_case(case: &Case, dir: &Path, name: &str, tolerance: f32, seed: Opt
 // ---------------------------------------------------------------------------------------------
 // Clips
 
-/// `$UNBLOCK_MOCAP`, else `../shared/mocap`.
-pub fn default_mocap_dir() -> PathBuf {
-    std::env::var_os("UNBLOCK_MOCAP").map(PathBuf::from).unwrap_or_else(|| PathBuf::from("../shared/mocap"))
-}
-
 /// Seeded pick of `n` of `items` (all of them, shuffled, if there are fewer).
 fn pick<T: Clone>(items: &[T], n: usize, seed: u64) -> Vec<T> {
     let mut idx: Vec<usize> = (0..items.len()).collect();
@@ -293,7 +288,7 @@ fn relativize(w: &mut [f32]) {
 pub fn real_clips(data: Option<&Path>, cache: &Path, n: usize, seed: u64) -> Result<Vec<Vec<f32>>> {
     let clips = match data {
         None => {
-            let dir = default_mocap_dir();
+            let dir = crate::dataset::default_mocap_dir();
             let ds = MocapDataset::load(&dir, cache, false).with_context(|| format!("loading {}", dir.display()))?;
             split_windows(&ds, true, n, seed)
         }
@@ -628,7 +623,7 @@ pub fn run_bench(opts: &BenchOptions) -> Result<BenchReport> {
     let prior = Prior::load(&opts.model_dir)?;
     let encoder = MotionEncoder::load(&opts.encoder_dir)
         .with_context(|| format!("loading the FID encoder from {} (train it first)", opts.encoder_dir.display()))?;
-    let mocap = default_mocap_dir();
+    let mocap = crate::dataset::default_mocap_dir();
     let loaded = MocapDataset::load(&mocap, &opts.cache, false).with_context(|| format!("loading {} (training windows for the FID floor)", mocap.display()));
     let (clips, ds) = match &opts.data {
         None => {

@@ -145,6 +145,11 @@ impl Take {
     }
 }
 
+/// The mocap folder: `$UNBLOCK_MOCAP`, else `../shared/mocap`.
+pub fn default_mocap_dir() -> PathBuf {
+    std::env::var_os("UNBLOCK_MOCAP").map(PathBuf::from).unwrap_or_else(|| PathBuf::from("../shared/mocap"))
+}
+
 /// Every BVH file under `dir`, recursively, sorted.
 pub fn find_bvh_files(dir: &Path) -> Result<Vec<PathBuf>> {
     let mut out = Vec::new();

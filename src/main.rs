@@ -238,7 +238,7 @@ fn main() -> ExitCode {
 }
 
 fn data_dir(arg: Option<PathBuf>) -> PathBuf {
-    arg.or_else(|| std::env::var_os("UNBLOCK_MOCAP").map(PathBuf::from)).unwrap_or_else(|| PathBuf::from("../shared/mocap"))
+    arg.unwrap_or_else(unblock::dataset::default_mocap_dir)
 }
 
 /// Loads a user file, its sidecar and its rig mapping.

@@ -371,7 +371,7 @@ fn smoke_on_the_project_data() {
     };
     let prior = Prior::load(&model_dir).unwrap();
     let cache = Path::new(env!("CARGO_MANIFEST_DIR")).join(".cache");
-    let mocap = default_mocap_dir();
+    let mocap = unblock::dataset::default_mocap_dir();
     let mocap = if mocap.is_relative() { Path::new(env!("CARGO_MANIFEST_DIR")).join(mocap) } else { mocap };
     let Ok(ds) = MocapDataset::load(&mocap, &cache, false) else {
         eprintln!("no mocap; skipped");
