@@ -254,8 +254,9 @@ pub fn bvh_local_pose(bvh: &Bvh, frame: usize) -> (Vec<Mat3>, Vec<Vec3>) {
 
 /// Writes local rotations (and translations for joints with position channels) into a BVH frame.
 pub fn set_bvh_local_pose(bvh: &mut Bvh, frame: usize, rots: &[Mat3], trans: &[Vec3]) {
-    let joints = bvh.joints.clone();
-    let row = bvh.frame_mut(frame);
+    // Borrow the hierarchy and the motion separately: no per-frame copy of the joint list.
+    let Bvh { joints, motion, num_channels, .. } = bvh;
+    let row = &mut motion[frame * *num_channels..(frame + 1) * *num_channels];
     for (ji, j) in joints.iter().enumerate() {
         let angles = j.rotation_order().map(|order| mat_to_euler(order, &rots[ji]));
         let mut k = 0;

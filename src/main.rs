@@ -480,6 +480,8 @@ fn sample(out: &Path, count: usize, seed: u64, model: Option<PathBuf>, png: bool
     let prior = load_prior(model)?;
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     let window = prior.model.config().window_len;
+    let template = unblock::skeleton::template_bvh(1, 30.0);
+    let mapping = RigMapping::new(&template, &unblock::retarget::BindPose::Zero, &Default::default(), Path::new("template"))?;
     let mut figures = Vec::new();
     let mut motions = Vec::new();
     for i in 0..count {
@@ -489,8 +491,6 @@ fn sample(out: &Path, count: usize, seed: u64, model: Option<PathBuf>, png: bool
         let motion = unblock::features::from_features(&s.features, unblock::dataset::MODEL_FPS, [0.0, 0.0]);
         let frames = ((window - 1) as f64 * 30.0 / unblock::dataset::MODEL_FPS).round() as usize + 1;
         let at30 = unblock::features::resample_to(&motion, 30.0, frames);
-        let template = unblock::skeleton::template_bvh(1, 30.0);
-        let mapping = RigMapping::new(&template, &unblock::retarget::BindPose::Zero, &Default::default(), Path::new("template"))?;
         let bvh = mapping.from_canonical(&template, &at30);
         let path = out.join(format!("sample_{i}.bvh"));
         bvh.save(&path)?;
@@ -541,11 +541,13 @@ fn print_motion_stats(label: &str, motions: &[unblock::retarget::CanonicalMotion
     use unblock::metrics;
     let n = motions.len().max(1) as f64;
     let mean = |f: &dyn Fn(&unblock::retarget::CanonicalMotion) -> f64| motions.iter().map(f).sum::<f64>() / n;
+    let feet: Vec<_> = motions.iter().map(metrics::foot_height_stats).collect();
+    let mean_feet = |f: &dyn Fn(&metrics::FootHeightStats) -> f64| feet.iter().map(f).sum::<f64>() / n;
     println!(
         "| {label} | {} | {:.3} | {:.2} | {:.2} | {:.1} | {:.3} |",
         motions.len(),
-        mean(&|m| metrics::foot_height_stats(m).mean_lowest_m),
-        mean(&|m| metrics::foot_height_stats(m).contact_fraction),
+        mean_feet(&|s| s.mean_lowest_m),
+        mean_feet(&|s| s.contact_fraction),
         mean(&metrics::mean_joint_speed),
         mean(&metrics::jitter),
         mean(&metrics::foot_skate)

@@ -357,9 +357,9 @@ impl RigMapping {
 }
 
 fn unwrap_angles(bvh: &mut Bvh, f: usize, prev: &[f64]) {
-    let joints = bvh.joints.clone();
-    let row = bvh.frame_mut(f);
-    for j in &joints {
+    let Bvh { joints, motion, num_channels, .. } = bvh;
+    let row = &mut motion[f * *num_channels..(f + 1) * *num_channels];
+    for j in joints.iter() {
         for (c, ch) in j.channels.iter().enumerate() {
             if ch.is_rotation() {
                 let i = j.first_channel + c;

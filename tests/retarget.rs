@@ -492,16 +492,7 @@ fn smpl_x() -> Naming {
 }
 
 fn parse(text: &str, name: &str) -> Bvh {
-    // Work-around for a parser bug (see tests/bvh.rs `joint_names_with_colons_are_kept`):
-    // bvh_anim cuts joint names at ':' ("mixamorig:Hips" -> "mixamorig"). Parse with '_' and put
-    // the real names back, so these tests exercise the mapping with real Mixamo names.
-    let mut bvh = Bvh::parse(text.replace("mixamorig:", "mixamorig_").as_bytes(), Path::new(name))
-        .unwrap_or_else(|e| panic!("fixture does not parse: {e}"));
-    for j in bvh.joints.iter_mut() {
-        if let Some(rest) = j.name.strip_prefix("mixamorig_") {
-            j.name = format!("mixamorig:{rest}");
-        }
-    }
+    let bvh = Bvh::parse(text.as_bytes(), Path::new(name)).unwrap_or_else(|e| panic!("fixture does not parse: {e}"));
     let declared: Vec<String> = text
         .lines()
         .filter_map(|l| l.trim().strip_prefix("ROOT ").or_else(|| l.trim().strip_prefix("JOINT ")))
