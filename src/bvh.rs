@@ -82,6 +82,29 @@ impl Joint {
     }
 }
 
+/// What a joint's position channels mean. Readers disagree: Blender's importer takes them as the
+/// joint's translation (replacing OFFSET), three.js's BVHLoader adds them to OFFSET. Exporters
+/// that write the rest position into OFFSET and the absolute position into the channels (Bandai
+/// Namco, SMPL and MakeHuman exports, Blender's own exporter) are only right under the first.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum PositionReading {
+    /// Local translation = OFFSET + channel.
+    #[default]
+    Offset,
+    /// Local translation = channel (OFFSET is only the rest position).
+    Translation,
+}
+
+impl PositionReading {
+    pub fn name(self) -> &'static str {
+        match self {
+            PositionReading::Offset => "offset",
+            PositionReading::Translation => "translation",
+        }
+    }
+}
+
 /// A parsed BVH file: hierarchy plus motion, values in the file's own units and degrees.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Bvh {
@@ -90,6 +113,8 @@ pub struct Bvh {
     pub num_channels: usize,
     /// Motion values, row-major [frames][num_channels].
     pub motion: Vec<f64>,
+    /// How position channels combine with OFFSET (detected on parse, see [`detect_position_reading`]).
+    pub position_reading: PositionReading,
 }
 
 #[derive(Debug, Error)]
@@ -189,7 +214,9 @@ impl Bvh {
                 message: format!("HIERARCHY declares {} channels but {} were read", header.channels_declared, first_channel),
             });
         }
-        Ok(Bvh { joints, frame_time: header.frame_time, num_channels: first_channel, motion: header.motion })
+        let mut bvh = Bvh { joints, frame_time: header.frame_time, num_channels: first_channel, motion: header.motion, position_reading: PositionReading::Offset };
+        bvh.position_reading = detect_position_reading(&bvh);
+        Ok(bvh)
     }
 
     /// BVH text, keeping hierarchy, names, offsets, End Sites, channel orders and frame time.
@@ -234,6 +261,57 @@ impl Bvh {
     pub fn save(&self, path: &Path) -> anyhow::Result<()> {
         crate::atomic::write(path, self.to_text().as_bytes())
     }
+}
+
+/// Decides how this file's position channels are meant, from its first frame:
+/// - non-root joints with position channels whose values equal their OFFSETs (every joint keyed,
+///   as Bandai, SMPL and MakeHuman exports and Blender's exporter write) mean translations;
+/// - a root with a non-zero OFFSET whose position channel lies near that OFFSET (the rest position
+///   written twice) means a translation: added, the character would stand on twice its height.
+/// Anything else keeps the classic reading (OFFSET + channel).
+pub fn detect_position_reading(bvh: &Bvh) -> PositionReading {
+    if bvh.num_frames() == 0 {
+        return PositionReading::Offset;
+    }
+    let row = bvh.frame(0);
+    let channel_position = |j: &Joint| -> Option<[f64; 3]> {
+        let mut p = j.offset;
+        let mut any = false;
+        for (c, ch) in j.channels.iter().enumerate() {
+            if !ch.is_rotation() {
+                p[ch.axis()] = row[j.first_channel + c];
+                any = true;
+            }
+        }
+        any.then_some(p)
+    };
+    let close = |a: [f64; 3], b: [f64; 3], tol: f64| (0..3).all(|i| (a[i] - b[i]).abs() <= tol);
+    let mut equal = 0;
+    let mut differ = 0;
+    for j in bvh.joints.iter().filter(|j| j.parent.is_some()) {
+        let Some(p) = channel_position(j) else { continue };
+        let scale = j.offset.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        if scale == 0.0 {
+            continue; // a zero offset reads the same either way
+        }
+        if close(p, j.offset, 1e-3 * scale.max(1.0)) {
+            equal += 1;
+        } else {
+            differ += 1;
+        }
+    }
+    if equal > 0 && equal >= differ {
+        return PositionReading::Translation;
+    }
+    for root in bvh.joints.iter().filter(|j| j.parent.is_none()) {
+        let length = crate::kinematics::norm(root.offset);
+        if let Some(p) = channel_position(root) {
+            if length > 1e-6 && crate::kinematics::norm(crate::kinematics::sub(p, root.offset)) < 0.25 * length {
+                return PositionReading::Translation;
+            }
+        }
+    }
+    PositionReading::Offset
 }
 
 /// bvh_anim puts its own 0-based line inside some messages ("...hierarchy: 7: could not parse...");

@@ -33,7 +33,7 @@ const TEST_STRIDE: usize = 30;
 /// Smallest standard deviation used for normalisation (metres or 6D units).
 const STD_FLOOR: f32 = 0.02;
 /// Bump when the cached content's meaning changes.
-const CACHE_VERSION: u32 = 1;
+const CACHE_VERSION: u32 = 2;
 
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -57,6 +57,8 @@ pub struct FolderEntry {
     /// A file (relative to the folder) holding the rig's bind pose.
     pub bind_file: Option<String>,
     pub bind_frame: Option<usize>,
+    /// Derive a T-pose from this frame of each file (see [`BindPose::Derived`]).
+    pub bind_derived_frame: Option<usize>,
     /// Frames to drop at the start of particular files (relative to the folder).
     #[serde(default)]
     pub drop_leading: BTreeMap<String, usize>,
@@ -94,6 +96,7 @@ impl Manifest {
                 s.bind_file = Some(format!("{}/{}", e.path.trim_end_matches('/'), b));
             }
             s.bind_frame = e.bind_frame.or(s.bind_frame);
+            s.bind_derived_frame = e.bind_derived_frame.or(s.bind_derived_frame);
             if let Some(n) = e.drop_leading.get(inner).copied().or(e.drop_leading_all) {
                 s.drop_leading = n;
             }
@@ -123,6 +126,7 @@ struct FileSettings {
     partner_offset: Option<u32>,
     bind_file: Option<String>,
     bind_frame: Option<usize>,
+    bind_derived_frame: Option<usize>,
     drop_leading: usize,
 }
 
@@ -177,6 +181,7 @@ pub fn load_take(data_dir: &Path, rel: &str, manifest: &Manifest, bind_cache: &m
     let path = data_dir.join(rel);
     let bvh = Bvh::load(&path)?;
     let bind = match (&s.bind_file, s.bind_frame) {
+        _ if let Some(f) = s.bind_derived_frame => BindPose::Derived(f),
         (Some(file), frame) => {
             if !bind_cache.contains_key(file) {
                 bind_cache.insert(file.clone(), Bvh::load(&data_dir.join(file))?);

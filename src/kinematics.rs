@@ -2,10 +2,11 @@
 //!
 //! Conventions: column vectors, `Mat3` is row-major `m[row][col]`; a BVH joint with channels
 //! `Zrotation Xrotation Yrotation` has local rotation `Rz * Rx * Ry` (the order the channels are
-//! listed); joint world transform = parent world * translate(offset + position channels) * rotation.
+//! listed); joint world transform = parent world * translate(t) * rotation, with t = offset + position
+//! channels or, for files whose position channels are translations, the channels alone.
 //! 6D rotation (Zhou et al. 2019) = the first two columns of the matrix.
 
-use crate::bvh::Bvh;
+use crate::bvh::{Bvh, PositionReading};
 
 pub type Vec3 = [f64; 3];
 pub type Mat3 = [[f64; 3]; 3];
@@ -182,8 +183,12 @@ pub fn rotation_angle_deg(m: &Mat3) -> f64 {
     (((m[0][0] + m[1][1] + m[2][2]) - 1.0) / 2.0).clamp(-1.0, 1.0).acos().to_degrees()
 }
 
-/// Smallest rotation taking unit direction `from` to unit direction `to`.
+/// Smallest rotation taking direction `from` to direction `to` (identity when either has no
+/// length: a zero-length bone has no direction to align).
 pub fn rotation_between(from: Vec3, to: Vec3) -> Mat3 {
+    if !(norm(from) > 1e-9 && norm(to) > 1e-9) {
+        return IDENTITY;
+    }
     let f = normalize(from);
     let t = normalize(to);
     let c = dot(f, t);
@@ -228,6 +233,7 @@ pub fn forward_kinematics(parents: &[Option<usize>], local_rot: &[Mat3], local_t
 /// Local rotation and translation of every joint of a BVH at one frame.
 pub fn bvh_local_pose(bvh: &Bvh, frame: usize) -> (Vec<Mat3>, Vec<Vec3>) {
     let row = bvh.frame(frame);
+    let translation = bvh.position_reading == PositionReading::Translation;
     let mut rots = Vec::with_capacity(bvh.joints.len());
     let mut trans = Vec::with_capacity(bvh.joints.len());
     for j in &bvh.joints {
@@ -239,6 +245,8 @@ pub fn bvh_local_pose(bvh: &Bvh, frame: usize) -> (Vec<Mat3>, Vec<Vec3>) {
             if ch.is_rotation() {
                 angles[k] = v;
                 k += 1;
+            } else if translation {
+                t[ch.axis()] = v;
             } else {
                 t[ch.axis()] += v;
             }
@@ -255,7 +263,8 @@ pub fn bvh_local_pose(bvh: &Bvh, frame: usize) -> (Vec<Mat3>, Vec<Vec3>) {
 /// Writes local rotations (and translations for joints with position channels) into a BVH frame.
 pub fn set_bvh_local_pose(bvh: &mut Bvh, frame: usize, rots: &[Mat3], trans: &[Vec3]) {
     // Borrow the hierarchy and the motion separately: no per-frame copy of the joint list.
-    let Bvh { joints, motion, num_channels, .. } = bvh;
+    let Bvh { joints, motion, num_channels, position_reading, .. } = bvh;
+    let translation = *position_reading == PositionReading::Translation;
     let row = &mut motion[frame * *num_channels..(frame + 1) * *num_channels];
     for (ji, j) in joints.iter().enumerate() {
         let angles = j.rotation_order().map(|order| mat_to_euler(order, &rots[ji]));
@@ -267,7 +276,8 @@ pub fn set_bvh_local_pose(bvh: &mut Bvh, frame: usize, rots: &[Mat3], trans: &[V
                 }
                 k += 1;
             } else {
-                row[j.first_channel + c] = trans[ji][ch.axis()] - j.offset[ch.axis()];
+                let rest = if translation { 0.0 } else { j.offset[ch.axis()] };
+                row[j.first_channel + c] = trans[ji][ch.axis()] - rest;
             }
         }
     }

@@ -30,6 +30,10 @@ pub enum BindPose {
     Frame(usize),
     /// A frame of another file with the same hierarchy (e.g. the T-pose frame some takes of a set start with).
     External { bvh: Box<Bvh>, frame: usize },
+    /// A T-pose made from a frame of the file: every mapped bone swung (smallest rotation) onto
+    /// its T-pose direction, keeping the frame's twist. For rigs whose zero pose is not a rest pose
+    /// and that have no T-pose frame (Bandai Namco: bones along ±X at zero, frame 0 a walk).
+    Derived(usize),
 }
 
 /// Overrides for what is otherwise detected from the file.
@@ -142,6 +146,104 @@ fn legs_down(map: &JointMap, w: &PoseWorld) -> bool {
     })
 }
 
+/// Arms roughly horizontal (T-pose or a wide A-pose), not hanging down as in a walk.
+fn arms_out(map: &JointMap, w: &PoseWorld) -> bool {
+    let up = normalize(sub(w.pos[src(map, "neck")], w.pos[src(map, "hip")]));
+    ["l", "r"].iter().all(|s| {
+        let arm = normalize(sub(w.pos[src(map, &format!("{s}Hand"))], w.pos[src(map, &format!("{s}Shldr"))]));
+        dot(arm, up).abs() < 0.5
+    })
+}
+
+/// File world -> canonical world axes of a pose: up from the spine, left from hips and shoulders,
+/// each snapped to the nearest coordinate axis.
+fn world_axes(map: &JointMap, w: &PoseWorld, up_override: Option<usize>) -> (usize, Mat3) {
+    let (up_axis_idx, up) = match up_override {
+        Some(a) => {
+            let mut u = [0.0; 3];
+            u[a] = 1.0;
+            (a, u)
+        }
+        None => snap_axis(sub(w.pos[src(map, "neck")], w.pos[src(map, "hip")]), None),
+    };
+    let left_vec = crate::kinematics::add(
+        sub(w.pos[src(map, "lThigh")], w.pos[src(map, "rThigh")]),
+        sub(w.pos[src(map, "lShldr")], w.pos[src(map, "rShldr")]),
+    );
+    let (_, left) = snap_axis(left_vec, Some(up_axis_idx));
+    (up_axis_idx, [left, up, cross(left, up)])
+}
+
+/// Position of the far end of canonical joint `c`'s bone on the source rig (its mapped child
+/// joint, or for feet the toe / End Site). Where that child sits on the joint itself (a
+/// zero-length bone, as CMU's `lowerneck`), the next bone down the chain gives the direction.
+fn bone_end(bvh: &Bvh, map: &JointMap, w: &PoseWorld, c: usize) -> Option<Vec3> {
+    let s = map.source[c]?;
+    let mut canonical = c;
+    loop {
+        let end = match skeleton::bone_child(canonical).and_then(|ch| map.source[ch].map(|sc| (ch, sc))) {
+            Some((ch, sc)) => {
+                if norm(sub(w.pos[sc], w.pos[s])) > 1e-6 {
+                    return Some(w.pos[sc]);
+                }
+                canonical = ch;
+                continue;
+            }
+            None if CANONICAL[canonical].name.ends_with("Foot") => foot_tip(bvh, w, map.source[canonical]?),
+            None => None,
+        };
+        return end.filter(|e| norm(sub(*e, w.pos[s])) > 1e-6);
+    }
+}
+
+/// The T-pose of [`BindPose::Derived`]: frame `frame`'s local pose with every mapped bone swung
+/// onto the canonical T-pose direction (hip and chest also turned to face forward), parents
+/// first, so each swing sees its parent's final rotation.
+fn derive_t_pose(bvh: &Bvh, map: &JointMap, frame: usize) -> (Vec<Mat3>, Vec<Vec3>) {
+    let (mut local, trans) = bvh_local_pose(bvh, frame);
+    let pose = pose_world(bvh, (local.clone(), trans.clone()));
+    let (_, w) = world_axes(map, &pose, None);
+    let wt = transpose(&w);
+    let mut canonical_of = vec![None; bvh.joints.len()];
+    for (c, s) in map.source.iter().enumerate() {
+        if let Some(s) = s {
+            canonical_of[*s] = Some(c);
+        }
+    }
+    // A side vector that fixes the roll about the bone for the spine joints.
+    let side = |c: usize| -> Option<(Vec3, Vec3)> {
+        let (l, r) = match CANONICAL[c].name {
+            "hip" => ("lThigh", "rThigh"),
+            "chest" => ("lShldr", "rShldr"),
+            _ => return None,
+        };
+        Some((sub(pose.pos[src(map, l)], pose.pos[src(map, r)]), mat_vec(&wt, [1.0, 0.0, 0.0])))
+    };
+    let mut world: Vec<Mat3> = Vec::with_capacity(local.len());
+    for j in 0..bvh.joints.len() {
+        let parent_world = bvh.joints[j].parent.map(|p| world[p]).unwrap_or(IDENTITY);
+        let mut g = mat_mul(&parent_world, &local[j]);
+        if let Some(c) = canonical_of[j] {
+            let to_local = transpose(&pose.rot[j]);
+            if let (Some(end), Some(dir)) = (bone_end(bvh, map, &pose, c), bone_dir_canonical(c)) {
+                let bone_local = mat_vec(&to_local, sub(end, pose.pos[j]));
+                let target = mat_vec(&wt, dir);
+                g = mat_mul(&rotation_between(mat_vec(&g, bone_local), target), &g);
+                if let Some((side_world, side_target)) = side(c) {
+                    // Roll about the (now aligned) bone so the side vector lies along canonical left.
+                    let axis = normalize(target);
+                    let s = mat_vec(&g, mat_vec(&to_local, side_world));
+                    let flat = |v: Vec3| sub(v, crate::kinematics::scale(axis, dot(v, axis)));
+                    g = mat_mul(&rotation_between(flat(s), flat(side_target)), &g);
+                }
+            }
+            local[j] = mat_mul(&transpose(&parent_world), &g);
+        }
+        world.push(g);
+    }
+    (local, trans)
+}
+
 /// Nearest signed coordinate axis.
 fn snap_axis(v: Vec3, exclude: Option<usize>) -> (usize, Vec3) {
     let mut best = 0;
@@ -180,12 +282,21 @@ impl RigMapping {
                 }
                 (other.as_ref(), bvh_local_pose(other, *frame), format!("frame {frame} of a reference take"))
             }
+            BindPose::Derived(f) => {
+                if *f >= bvh.num_frames() {
+                    bail!("{}: bind frame {f} is past the last frame ({})", file.display(), bvh.num_frames() - 1);
+                }
+                (bvh, derive_t_pose(bvh, &map, *f), format!("T-pose derived from frame {f}"))
+            }
             BindPose::Auto => {
                 let zero = zero_pose(bvh);
+                let frame0 = pose_world(bvh, bvh_local_pose(bvh, 0));
                 if legs_down(&map, &pose_world(bvh, zero.clone())) {
                     (bvh, zero, "zero rotation".to_string())
-                } else if legs_down(&map, &pose_world(bvh, bvh_local_pose(bvh, 0))) {
+                } else if legs_down(&map, &frame0) && arms_out(&map, &frame0) {
                     (bvh, bvh_local_pose(bvh, 0), "frame 0 (zero rotation is not a rest pose)".to_string())
+                } else if legs_down(&map, &frame0) {
+                    (bvh, derive_t_pose(bvh, &map, 0), "T-pose derived from frame 0 (neither zero rotation nor frame 0 is a T-pose)".to_string())
                 } else {
                     bail!(
                         "{}: neither the zero-rotation pose nor frame 0 has the legs below the hips; set [rig] bind_frame in the sidecar to a T-pose frame",
@@ -200,20 +311,13 @@ impl RigMapping {
             bail!("{}: in the bind pose ({bind_description}) the legs do not point down; choose another [rig] bind_frame", file.display());
         }
         // World axes: up from the spine, left from the hips and shoulders.
-        let up_vec = sub(bw.pos[src(&map, "neck")], bw.pos[src(&map, "hip")]);
-        let (up_axis_idx, up) = match overrides.up.as_deref() {
-            Some("y") | Some("Y") => (1, [0.0, 1.0, 0.0]),
-            Some("z") | Some("Z") => (2, [0.0, 0.0, 1.0]),
+        let up_override = match overrides.up.as_deref() {
+            Some("y") | Some("Y") => Some(1),
+            Some("z") | Some("Z") => Some(2),
             Some(other) => bail!("{}: [rig] up must be \"y\" or \"z\", not {other:?}", file.display()),
-            None => snap_axis(up_vec, None),
+            None => None,
         };
-        let left_vec = crate::kinematics::add(
-            sub(bw.pos[src(&map, "lThigh")], bw.pos[src(&map, "rThigh")]),
-            sub(bw.pos[src(&map, "lShldr")], bw.pos[src(&map, "rShldr")]),
-        );
-        let (_, left) = snap_axis(left_vec, Some(up_axis_idx));
-        let fwd = cross(left, up);
-        let w: Mat3 = [left, up, fwd];
+        let (up_axis_idx, w) = world_axes(&map, &bw, up_override);
         let up_axis = ['x', 'y', 'z'][up_axis_idx];
 
         let leg_src = norm(sub(bw.pos[src(&map, "lShin")], bw.pos[src(&map, "lThigh")]))
@@ -229,12 +333,7 @@ impl RigMapping {
             let Some(s) = map.source[c] else {
                 continue;
             };
-            let src_child_pos = match skeleton::bone_child(c).and_then(|ch| map.source[ch]) {
-                Some(sc) => Some(bw.pos[sc]),
-                None if CANONICAL[c].name.ends_with("Foot") => foot_tip(bind_bvh, &bw, s),
-                None => None,
-            };
-            match (bone_dir_canonical(c), src_child_pos) {
+            match (bone_dir_canonical(c), bone_end(bind_bvh, &map, &bw, c)) {
                 (Some(d), Some(p)) => {
                     let e = mat_vec(&w, sub(p, bw.pos[s]));
                     align[c] = rotation_between(d, e);

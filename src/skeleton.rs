@@ -135,7 +135,7 @@ pub fn template_bvh(frames: usize, fps: f64) -> Bvh {
     for f in 0..frames {
         motion[f * first + 1] = REST_HIP_HEIGHT_CM;
     }
-    Bvh { joints, frame_time: 1.0 / fps, num_channels: first, motion }
+    Bvh { joints, frame_time: 1.0 / fps, num_channels: first, motion, position_reading: Default::default() }
 }
 
 /// One naming convention from `data/rigs.toml`.
