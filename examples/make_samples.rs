@@ -7,8 +7,8 @@
 
 use std::path::Path;
 
-use unblock::bvh::Bvh;
-use unblock::skeleton::{index_of, template_bvh, REST_HIP_HEIGHT_CM};
+use unblock::motion::bvh::Bvh;
+use unblock::motion::skeleton::{index_of, template_bvh, REST_HIP_HEIGHT_CM};
 
 /// One key: frame, hip position (cm), hip yaw (deg), and (joint, [z, x, y] degrees) rotations.
 struct KeyPose {

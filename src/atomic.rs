@@ -11,8 +11,11 @@ use anyhow::{Context, Result};
 pub fn write_with(path: &Path, write: impl FnOnce(&Path) -> Result<()>) -> Result<()> {
     let dir = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
     std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-    let name = path.file_name().context("path has no file name")?.to_string_lossy().into_owned();
-    let tmp = dir.join(format!(".{name}.tmp-{}", std::process::id()));
+    path.file_name().context("path has no file name")?;
+    // Short and unique (a 250-byte output name must still fit; threads write side by side).
+    static COUNTER: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+    let n = COUNTER.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    let tmp = dir.join(format!(".unblock-{}-{n}.tmp", std::process::id()));
     let result = write(&tmp)
         .with_context(|| format!("writing {}", tmp.display()))
         .and_then(|_| std::fs::rename(&tmp, path).with_context(|| format!("renaming {} to {}", tmp.display(), path.display())));

@@ -5,16 +5,17 @@
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
-use unblock::bench::*;
-use unblock::dataset::{MocapDataset, Take, MODEL_FPS, WINDOW};
-use unblock::detail::{Prior, Shot};
-use unblock::diffusion::{Schedule, ScheduleConfig};
-use unblock::encoder::{fit_encoder, EncoderConfig, EncoderTrainOptions, MotionEncoder};
-use unblock::features::{self, rot_offset, Normalizer, FEATURE_DIM};
+use unblock::eval::bench::*;
+use unblock::train::dataset::{MocapDataset, Take, MODEL_FPS, WINDOW};
+use unblock::detail::Shot;
+use unblock::model::Prior;
+use unblock::model::diffusion::{Schedule, ScheduleConfig};
+use unblock::eval::encoder::{fit_encoder, EncoderConfig, EncoderTrainOptions, MotionEncoder};
+use unblock::motion::features::{self, rot_offset, Normalizer, FEATURE_DIM};
 use unblock::model::{Denoiser, ModelConfig};
-use unblock::refine::{MethodParams, SamplerConfig};
-use unblock::retarget::{BindPose, CanonicalMotion, RigMapping, RigOverrides};
-use unblock::skeleton::{self, IMPORTANT_JOINTS, NUM_JOINTS};
+use unblock::model::refine::{MethodParams, SamplerConfig};
+use unblock::motion::retarget::{BindPose, CanonicalMotion, RigMapping, RigOverrides};
+use unblock::motion::skeleton::{self, IMPORTANT_JOINTS, NUM_JOINTS};
 
 mod common;
 use common::synthetic_motion;
@@ -54,7 +55,7 @@ fn fixture() -> &'static Fixture {
         model.meta.schedule = ScheduleConfig { timesteps: 100, ..ScheduleConfig::default() };
         let schedule = Schedule::from_config(&model.meta.schedule);
         let normalizer = Normalizer { mean: vec![0.0; FEATURE_DIM], std: vec![1.0; FEATURE_DIM] };
-        let prior = Prior { model, schedule, normalizer, dir: PathBuf::from("tiny-fresh") };
+        let prior = Prior { model, schedule, normalizer, source: "tiny-fresh".into() };
         let mut o = EncoderTrainOptions::new(3, 1);
         o.config = EncoderConfig::tiny(FEATURE_DIM, WINDOW);
         o.batch_size = 4;
@@ -365,15 +366,12 @@ fn speed_bench_times_both_samplers() {
 #[test]
 #[ignore]
 fn smoke_on_the_project_data() {
-    let Ok(model_dir) = Prior::find_default() else {
-        eprintln!("no model; skipped");
-        return;
-    };
+    let model_dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("models/default");
     let prior = Prior::load(&model_dir).unwrap();
     let cache = Path::new(env!("CARGO_MANIFEST_DIR")).join(".cache");
-    let mocap = unblock::dataset::default_mocap_dir();
+    let mocap = unblock::train::dataset::default_mocap_dir();
     let mocap = if mocap.is_relative() { Path::new(env!("CARGO_MANIFEST_DIR")).join(mocap) } else { mocap };
-    let Ok(ds) = MocapDataset::load(&mocap, &cache, false) else {
+    let Ok(ds) = MocapDataset::load(&mocap, &cache) else {
         eprintln!("no mocap; skipped");
         return;
     };

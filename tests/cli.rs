@@ -3,9 +3,10 @@
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
-use unblock::bvh::Bvh;
-use unblock::kinematics::{bvh_world_positions, normalize, sub};
-use unblock::skeleton;
+use unblock::motion::bvh::Bvh;
+use unblock::motion::kinematics::{normalize, sub};
+use unblock::motion::pose::{bvh_world_positions};
+use unblock::motion::skeleton;
 
 fn unblock(args: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_unblock")).args(args).output().expect("the unblock binary runs")
@@ -115,11 +116,12 @@ fn inspect_an_unknown_rig_names_the_missing_joints() {
     assert!(!o.status.success(), "{}", stdout(&o));
     assert!(err.contains("unknown_rig.bvh"), "{err}");
     assert!(err.contains("missing"), "{err}");
-    for j in ["hip", "lForeArm", "rShin", "head"] {
+    for j in ["hip", "lForeArm", "rShin"] {
         assert!(err.contains(j), "{j} should be named: {err}");
     }
-    // Collars are optional and not listed as missing.
-    assert!(!err.contains("lCollar"), "{err}");
+    // Collars and the head are optional and not listed as missing.
+    let missing = err.split("missing").nth(1).unwrap_or("");
+    assert!(!missing.contains("lCollar") && !missing.contains("head"), "{err}");
     assert!(!err.contains("panicked"), "{err}");
 }
 

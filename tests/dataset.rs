@@ -11,10 +11,10 @@ use std::time::Instant;
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use unblock::bvh::Bvh;
-use unblock::dataset::{self, Manifest, MocapDataset, Take, KEY_SHIFT_FRAMES, MODEL_FPS, WINDOW};
-use unblock::features::{self, rot_offset, FEATURE_DIM};
-use unblock::retarget::{BindPose, RigMapping, RigOverrides};
+use unblock::motion::bvh::Bvh;
+use unblock::train::dataset::{self, Manifest, MocapDataset, Take, KEY_SHIFT_FRAMES, MODEL_FPS, WINDOW};
+use unblock::motion::features::{self, rot_offset, FEATURE_DIM};
+use unblock::motion::retarget::{BindPose, RigMapping, RigOverrides};
 use unblock::train::{BatchSource, Split};
 
 /// Smallest normalisation std (dataset.rs STD_FLOOR).
@@ -30,7 +30,7 @@ fn dataset() -> Option<&'static MocapDataset> {
     let dir = mocap_dir()?;
     DS.get_or_init(|| {
         let cache = tempfile::tempdir().unwrap();
-        Some(MocapDataset::load(&dir, cache.path(), false).expect("the mocap folder loads"))
+        Some(MocapDataset::load(&dir, cache.path()).expect("the mocap folder loads"))
     })
     .as_ref()
 }
@@ -523,7 +523,7 @@ fn second_load_reads_the_cache() {
     let Some(dir) = mocap_dir() else { return };
     let cache = tempfile::tempdir().unwrap();
     let t0 = Instant::now();
-    let first = MocapDataset::load(&dir, cache.path(), false).unwrap();
+    let first = MocapDataset::load(&dir, cache.path()).unwrap();
     let cold = t0.elapsed();
     let files: Vec<PathBuf> = std::fs::read_dir(cache.path()).unwrap().map(|e| e.unwrap().path()).collect();
     assert_eq!(files.len(), 1, "one cache file: {files:?}");
@@ -531,7 +531,7 @@ fn second_load_reads_the_cache() {
     let written = std::fs::metadata(&files[0]).unwrap().modified().unwrap();
 
     let t1 = Instant::now();
-    let second = MocapDataset::load(&dir, cache.path(), false).unwrap();
+    let second = MocapDataset::load(&dir, cache.path()).unwrap();
     let warm = t1.elapsed();
     assert_eq!(std::fs::metadata(&files[0]).unwrap().modified().unwrap(), written, "the cache was rewritten");
     assert_eq!(std::fs::read_dir(cache.path()).unwrap().count(), 1);
@@ -549,7 +549,7 @@ fn second_load_reads_the_cache() {
 
     // A damaged cache is not trusted: it is rebuilt with the same content.
     std::fs::write(&files[0], b"garbage").unwrap();
-    let third = MocapDataset::load(&dir, cache.path(), false).unwrap();
+    let third = MocapDataset::load(&dir, cache.path()).unwrap();
     assert_eq!(third.takes.len(), first.takes.len());
     assert!(third.takes.iter().zip(&first.takes).all(|(a, b)| a.features == b.features));
     assert!(std::fs::metadata(&files[0]).unwrap().len() > 1000, "the damaged cache was not rewritten");
@@ -558,6 +558,6 @@ fn second_load_reads_the_cache() {
 #[test]
 fn missing_data_folder_is_an_error() {
     let dir = tempfile::tempdir().unwrap();
-    let e = MocapDataset::load(&dir.path().join("nope"), dir.path(), false).err().expect("loading a missing folder fails");
+    let e = MocapDataset::load(&dir.path().join("nope"), dir.path()).err().expect("loading a missing folder fails");
     assert!(e.to_string().contains("nope") && e.to_string().contains("UNBLOCK_MOCAP"), "{e}");
 }

@@ -6,13 +6,15 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
 use tempfile::TempDir;
-use unblock::bvh::Bvh;
-use unblock::detail::{self, DetailOptions, Prior, Shot};
-use unblock::features::FEATURE_DIM;
-use unblock::kinematics::{mat_mul, rotation_angle_deg, transpose};
+use unblock::motion::bvh::Bvh;
+use unblock::detail::{self, DetailOptions, Shot};
+use unblock::model::progress::Silent;
+use unblock::model::Prior;
+use unblock::motion::features::FEATURE_DIM;
+use unblock::motion::kinematics::{mat_mul, rotation_angle_deg, transpose};
 use unblock::model::{Denoiser, ModelConfig};
-use unblock::refine::{MethodParams, SamplerConfig};
-use unblock::skeleton::{self, CANONICAL, NUM_JOINTS};
+use unblock::model::refine::{MethodParams, SamplerConfig};
+use unblock::motion::skeleton::{self, CANONICAL, NUM_JOINTS};
 
 // ---------------------------------------------------------------------------------------------
 // helpers
@@ -202,7 +204,7 @@ fn run_method_on_every_sample(name: &str, method: MethodParams) {
         let expected = inspect_keys(&path);
         let shot_keys: Vec<usize> = shot.blocking.keys.iter().map(|k| k.frame).collect();
         assert_eq!(shot_keys, expected, "{}: Shot keys vs inspect", path.display());
-        let done = detail::detail(&prior, &shot, &opts(method, 0)).unwrap_or_else(|e| panic!("{name} on {}: {e:#}", path.display()));
+        let done = detail::detail(&prior, &shot, &opts(method, 0), &mut Silent).unwrap_or_else(|e| panic!("{name} on {}: {e:#}", path.display()));
         assert_eq!(done.report.method, method.name());
         check_detailed(&path, &shot, &done, &expected, name);
     }
@@ -255,17 +257,17 @@ fn same_seed_same_bytes_different_seed_different() {
     let prior = prior(model.path());
     let shot = Shot::open(&sample("kick.bvh")).unwrap();
     for (name, method) in [METHODS[0], METHODS[3], METHODS[5]] {
-        let a = detail::detail(&prior, &shot, &opts(method, 7)).unwrap().bvh.to_text();
-        let b = detail::detail(&prior, &shot, &opts(method, 7)).unwrap().bvh.to_text();
-        let c = detail::detail(&prior, &shot, &opts(method, 8)).unwrap().bvh.to_text();
+        let a = detail::detail(&prior, &shot, &opts(method, 7), &mut Silent).unwrap().bvh.to_text();
+        let b = detail::detail(&prior, &shot, &opts(method, 7), &mut Silent).unwrap().bvh.to_text();
+        let c = detail::detail(&prior, &shot, &opts(method, 8), &mut Silent).unwrap().bvh.to_text();
         assert!(a == b, "{name}: same seed gave different output");
         assert!(a != c, "{name}: seeds 7 and 8 gave the same output");
     }
     // A long shot (two windows) too.
     let walk = Shot::open(&sample("walk.bvh")).unwrap();
-    let a = detail::detail(&prior, &walk, &opts(METHODS[0].1, 1)).unwrap().bvh.to_text();
-    let b = detail::detail(&prior, &walk, &opts(METHODS[0].1, 1)).unwrap().bvh.to_text();
-    let c = detail::detail(&prior, &walk, &opts(METHODS[0].1, 2)).unwrap().bvh.to_text();
+    let a = detail::detail(&prior, &walk, &opts(METHODS[0].1, 1), &mut Silent).unwrap().bvh.to_text();
+    let b = detail::detail(&prior, &walk, &opts(METHODS[0].1, 1), &mut Silent).unwrap().bvh.to_text();
+    let c = detail::detail(&prior, &walk, &opts(METHODS[0].1, 2), &mut Silent).unwrap().bvh.to_text();
     assert!(a == b, "walk: same seed gave different output");
     assert!(a != c, "walk: different seeds gave the same output");
 }
@@ -300,7 +302,7 @@ fn inbetween_imposes_posed_joints_at_keys() {
     let path = sample("jump.bvh");
     let shot = Shot::open(&path).unwrap();
     assert_eq!(shot.bvh.fps().round(), 30.0);
-    let done = detail::detail(&prior, &shot, &opts(MethodParams::Inbetween, 0)).unwrap();
+    let done = detail::detail(&prior, &shot, &opts(MethodParams::Inbetween, 0), &mut Silent).unwrap();
     let out = shot.mapping.to_canonical(&done.bvh);
     let mut checked = 0;
     // A file frame that is a multiple of 3 at 30 fps lands exactly on a model frame (20 fps).
@@ -322,7 +324,7 @@ fn inbetween_imposes_posed_joints_at_keys() {
 
     // Control: a fresh model's plain `no-tolerance` output does not hit the keys this closely,
     // so the check above is meaningful.
-    let free = detail::detail(&prior, &shot, &opts(MethodParams::NoTolerance, 0)).unwrap();
+    let free = detail::detail(&prior, &shot, &opts(MethodParams::NoTolerance, 0), &mut Silent).unwrap();
     let free = shot.mapping.to_canonical(&free.bvh);
     let worst = shot
         .blocking
@@ -345,7 +347,7 @@ fn long_shot_is_detailed_in_several_windows() {
     let path = sample("walk.bvh");
     let shot = Shot::open(&path).unwrap();
     assert!(shot.bvh.num_frames() as f64 / shot.bvh.fps() > 3.0, "walk.bvh should be longer than a window");
-    let done = detail::detail(&prior, &shot, &opts(MethodParams::Refine { running: false }, 0)).unwrap();
+    let done = detail::detail(&prior, &shot, &opts(MethodParams::Refine { running: false }, 0), &mut Silent).unwrap();
     assert!(done.report.windows >= 2, "windows = {}", done.report.windows);
     let r = done.report.metrics.seam_jitter_ratio;
     assert!(r.is_some_and(|x| x.is_finite() && x >= 0.0), "seam_jitter_ratio = {r:?}");
@@ -365,7 +367,7 @@ fn short_shots_are_single_windows_without_seams() {
     let shot = Shot::open(&path).unwrap();
     assert_eq!(shot.blocking.keys.iter().map(|k| k.frame).collect::<Vec<_>>(), vec![0, 10, 20]);
     for (name, method) in METHODS {
-        let done = detail::detail(&prior, &shot, &opts(method, 0)).unwrap_or_else(|e| panic!("{name}: {e:#}"));
+        let done = detail::detail(&prior, &shot, &opts(method, 0), &mut Silent).unwrap_or_else(|e| panic!("{name}: {e:#}"));
         check_detailed(&path, &shot, &done, &[0, 10, 20], name);
         assert_eq!(done.report.windows, 1);
         assert_eq!(done.report.metrics.seam_jitter_ratio, None);
@@ -375,7 +377,7 @@ fn short_shots_are_single_windows_without_seams() {
     let path2 = dir.path().join("two.bvh");
     stepped_blocking(20, &[0, 12]).save(&path2).unwrap();
     let shot2 = Shot::open(&path2).unwrap();
-    let done = detail::detail(&prior, &shot2, &opts(MethodParams::Refine { running: false }, 0)).unwrap();
+    let done = detail::detail(&prior, &shot2, &opts(MethodParams::Refine { running: false }, 0), &mut Silent).unwrap();
     check_detailed(&path2, &shot2, &done, &[0, 12], "two keys");
 }
 
@@ -389,12 +391,12 @@ fn other_frame_rates_keep_frames_and_keys() {
         stepped_blocking_at(frames, fps, &keys).save(&path).unwrap();
         let shot = Shot::open(&path).unwrap();
         assert_eq!(shot.blocking.keys.iter().map(|k| k.frame).collect::<Vec<_>>(), keys);
-        let done = detail::detail(&prior, &shot, &opts(MethodParams::Refine { running: false }, 0)).unwrap();
+        let done = detail::detail(&prior, &shot, &opts(MethodParams::Refine { running: false }, 0), &mut Silent).unwrap();
         check_detailed(&path, &shot, &done, &keys, &format!("{fps} fps"));
         let seconds = (frames - 1) as f64 / fps;
         assert_eq!(done.model_rate.len(), (seconds * 20.0 + 1e-6).floor() as usize + 1, "{fps} fps");
         // And inbetween keeps the keys that land on the model grid.
-        let done = detail::detail(&prior, &shot, &opts(MethodParams::Inbetween, 0)).unwrap();
+        let done = detail::detail(&prior, &shot, &opts(MethodParams::Inbetween, 0), &mut Silent).unwrap();
         let out = shot.mapping.to_canonical(&done.bvh);
         for key in &shot.blocking.keys {
             let t = key.frame as f64 * 20.0 / fps;
@@ -420,7 +422,7 @@ fn inbetween_imposes_a_key_on_the_last_frame() {
     let path = dir.path().join("end.bvh");
     stepped_blocking(32, &[0, 15, 31]).save(&path).unwrap();
     let shot = Shot::open(&path).unwrap();
-    let done = detail::detail(&prior, &shot, &opts(MethodParams::Inbetween, 0)).unwrap();
+    let done = detail::detail(&prior, &shot, &opts(MethodParams::Inbetween, 0), &mut Silent).unwrap();
     let out = shot.mapping.to_canonical(&done.bvh);
     let key = shot.blocking.keys.last().unwrap();
     assert_eq!(key.frame, 31);
@@ -651,16 +653,32 @@ fn cli_detail_rejects_bad_input_and_writes_nothing() {
         std::fs::copy(manifest_dir().join("tests/data/truncated.bvh"), dir.path().join("truncated.bvh")).unwrap();
         assert_detail_fails(dir.path(), m, &["truncated.bvh"], &[], &["truncated.bvh"]);
     }
-    // A dense file without `keys`.
+    // A dense file needs no sidecar: keys are chosen at its motion extremes and reported...
     {
         let dir = tempfile::tempdir().unwrap();
         let mut bvh = skeleton::template_bvh(30, 30.0);
         for f in 0..30 {
-            set_rotation(&mut bvh, "lShldr", "Zrotation", f as f64, f..f + 1);
+            // Out and back: the extreme is at frame 15.
+            let angle = 60.0 - 4.0 * (f as f64 - 15.0).abs();
+            set_rotation(&mut bvh, "lShldr", "Zrotation", angle, f..f + 1);
         }
         bvh.save(&dir.path().join("dense.bvh")).unwrap();
-        assert_detail_fails(dir.path(), m, &["dense.bvh"], &[], &["dense.bvh", "keys", "dense.toml"]);
-        // ... which works once the sidecar lists the keys.
+        let o = unblock(&["detail", s(&dir.path().join("dense.bvh")), "--model", s(m)]);
+        assert!(o.status.success(), "{}", stderr(&o));
+        let report: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.path().join("dense.detailed.report.json")).unwrap()).unwrap();
+        assert_eq!(report["keys_from"], "auto (motion extremes)");
+        let keys: Vec<u64> = report["keys"].as_array().unwrap().iter().map(|k| k["authored_frame"].as_u64().unwrap()).collect();
+        assert_eq!((keys[0], *keys.last().unwrap()), (0, 29), "{keys:?}");
+        assert!(keys.iter().any(|&k| (13..=17).contains(&k)), "the extreme at 15 is a key: {keys:?}");
+        assert!(stdout(&o).contains("auto (motion extremes)"), "says which keys: {}", stdout(&o));
+        // ... or by `--keys`, or by the sidecar.
+        let o = unblock(&["detail", s(&dir.path().join("dense.bvh")), "--model", s(m), "--keys", "0,10,29", "--out", s(&dir.path().join("k.bvh"))]);
+        assert!(o.status.success(), "{}", stderr(&o));
+        let report: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.path().join("k.report.json")).unwrap()).unwrap();
+        let keys: Vec<u64> = report["keys"].as_array().unwrap().iter().map(|k| k["authored_frame"].as_u64().unwrap()).collect();
+        assert_eq!(keys, vec![0, 10, 29]);
+        assert_detail_fails(dir.path(), m, &["dense.bvh"], &["--keys", "0,40"], &["dense.bvh", "past the last frame"]);
+        assert_detail_fails(dir.path(), m, &["dense.bvh"], &["--keys", "every:zero"], &["--keys"]);
         std::fs::write(dir.path().join("dense.toml"), "keys = [0, 15, 29]\n").unwrap();
         let o = unblock(&["detail", s(&dir.path().join("dense.bvh")), "--model", s(m)]);
         assert!(o.status.success(), "{}", stderr(&o));

@@ -5,12 +5,12 @@ use std::sync::OnceLock;
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use unblock::dataset::{MocapDataset, Take, MODEL_FPS, WINDOW};
-use unblock::encoder::*;
-use unblock::features::{to_features, FEATURE_DIM};
-use unblock::kinematics::{axis_rotation, mat_mul};
-use unblock::metrics::frechet_distance;
-use unblock::retarget::CanonicalMotion;
+use unblock::train::dataset::{MocapDataset, Take, MODEL_FPS, WINDOW};
+use unblock::eval::encoder::*;
+use unblock::motion::features::{to_features, FEATURE_DIM};
+use unblock::motion::kinematics::{axis_rotation, mat_mul};
+use unblock::motion::metrics::frechet_distance;
+use unblock::motion::retarget::CanonicalMotion;
 
 mod common;
 
@@ -167,7 +167,7 @@ fn embedding_separates_jitter_and_foot_sliding_from_smooth_motion() {
 #[ignore]
 fn real_data_smoke() {
     let data = std::env::var_os("UNBLOCK_MOCAP").map(std::path::PathBuf::from).unwrap_or_else(|| "../shared/mocap".into());
-    let ds = MocapDataset::load(&data, std::path::Path::new(".cache"), false).unwrap();
+    let ds = MocapDataset::load(&data, std::path::Path::new(".cache")).unwrap();
     let enc = match std::env::var_os("ENCODER_DIR") {
         // Check an already trained encoder instead of training one.
         Some(d) => MotionEncoder::load(std::path::Path::new(&d)).unwrap(),
@@ -175,7 +175,7 @@ fn real_data_smoke() {
             let steps: usize = std::env::var("ENCODER_SMOKE_STEPS").ok().and_then(|s| s.parse().ok()).unwrap_or(40);
             let dir = tempfile::tempdir().unwrap();
             let mut opts = EncoderTrainOptions::new(steps, 0);
-            opts.progress = true;
+
             opts.log_every = 10;
             let s = train_encoder_with(&ds, dir.path(), &opts).unwrap();
             eprintln!("{s:?}\n{:.3} s/step", s.wall_s / steps as f64);

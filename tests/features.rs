@@ -1,9 +1,9 @@
 //! Motion features: round trips, mirroring, yaw, resampling, interpolation.
 
-use unblock::features::{self, FEATURE_DIM};
-use unblock::kinematics::{euler_to_mat, mat_mul, IDENTITY};
-use unblock::retarget::CanonicalMotion;
-use unblock::skeleton::{self, NUM_JOINTS};
+use unblock::motion::features::{self, FEATURE_DIM};
+use unblock::motion::kinematics::{euler_to_mat, mat_mul, IDENTITY};
+use unblock::motion::retarget::CanonicalMotion;
+use unblock::motion::skeleton::{self, NUM_JOINTS};
 
 fn wavy_motion(frames: usize, fps: f64) -> CanonicalMotion {
     let mut rot = Vec::new();
@@ -69,13 +69,13 @@ fn yaw_rotation_turns_the_whole_body() {
     let yaw = 1.1f64;
     features::rotate_features_yaw(&mut f, yaw as f32);
     let turned = features::from_features(&f, 30.0, origin);
-    let ry = unblock::kinematics::axis_rotation(1, yaw.to_degrees());
+    let ry = unblock::motion::kinematics::axis_rotation(1, yaw.to_degrees());
     for fr in 0..m.len() {
         let pa = m.world(fr).1;
         let pb = turned.world(fr).1;
         for j in 0..NUM_JOINTS {
-            let want = unblock::kinematics::mat_vec(&ry, pa[j]);
-            let d = unblock::kinematics::norm(unblock::kinematics::sub(want, pb[j]));
+            let want = unblock::motion::kinematics::mat_vec(&ry, pa[j]);
+            let d = unblock::motion::kinematics::norm(unblock::motion::kinematics::sub(want, pb[j]));
             assert!(d < 0.01, "joint {j} frame {fr} off by {d} cm");
         }
     }

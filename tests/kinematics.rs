@@ -2,8 +2,9 @@
 
 use std::path::Path;
 
-use unblock::bvh::Bvh;
-use unblock::kinematics::*;
+use unblock::motion::bvh::Bvh;
+use unblock::motion::kinematics::*;
+use unblock::motion::pose::*;
 
 const ORDERS: [[usize; 3]; 6] = [[0, 1, 2], [0, 2, 1], [1, 0, 2], [1, 2, 0], [2, 0, 1], [2, 1, 0]];
 

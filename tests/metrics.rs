@@ -2,10 +2,10 @@
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use unblock::kinematics::{axis_rotation, Mat3, IDENTITY};
-use unblock::metrics::*;
-use unblock::retarget::CanonicalMotion;
-use unblock::skeleton::{index_of, CANONICAL, NUM_JOINTS};
+use unblock::motion::kinematics::{axis_rotation, Mat3, IDENTITY};
+use unblock::motion::metrics::*;
+use unblock::motion::retarget::CanonicalMotion;
+use unblock::motion::skeleton::{index_of, CANONICAL, NUM_JOINTS};
 
 const FPS: f64 = 20.0;
 

@@ -6,7 +6,7 @@ use std::path::Path;
 use candle_core::{Device, Tensor};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use unblock::diffusion::{ddim_sample, ddpm_sample, randn_tensor, strided_timesteps, Schedule};
+use unblock::model::diffusion::{ddim_sample, ddpm_sample, randn_tensor, strided_timesteps, Schedule};
 use unblock::model::{Denoiser, ModelConfig};
 use unblock::train::{
     measure_speed, plot_loss, read_log, train, Batch, BatchSource, Split, TrainOptions,
@@ -70,7 +70,7 @@ fn opts(dir: &Path, steps: usize) -> TrainOptions {
     o.eval_every = 5;
     o.eval_batches = 1;
     o.log_every = 1;
-    o.progress = false;
+
     o.seed = 7;
     o
 }

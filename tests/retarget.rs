@@ -3,10 +3,11 @@
 
 use std::path::Path;
 
-use unblock::bvh::Bvh;
-use unblock::kinematics::{bvh_world_positions, dot, mat_vec, norm, normalize, sub, Vec3};
-use unblock::retarget::{BindPose, CanonicalMotion, RigMapping, RigOverrides};
-use unblock::skeleton::{self, CANONICAL, NUM_JOINTS};
+use unblock::motion::bvh::Bvh;
+use unblock::motion::kinematics::{dot, mat_vec, norm, normalize, sub, Vec3};
+use unblock::motion::pose::{bvh_world_positions};
+use unblock::motion::retarget::{BindPose, CanonicalMotion, RigMapping, RigOverrides};
+use unblock::motion::skeleton::{self, CANONICAL, NUM_JOINTS};
 
 // ---------------------------------------------------------------------------------------------
 // helpers

@@ -1,5 +1,5 @@
 use std::path::Path;
-use unblock::sidecar::{
+use unblock::detail::sidecar::{
     InvalidKind, KeyOverride, Method, SamplerKind, Sidecar, SidecarError, Unit, UpAxis,
 };
 

@@ -5,9 +5,9 @@ use std::path::{Path, PathBuf};
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use unblock::kinematics::{axis_rotation, mat_mul, IDENTITY};
-use unblock::retarget::CanonicalMotion;
-use unblock::skeleton::NUM_JOINTS;
+use unblock::motion::kinematics::{axis_rotation, mat_mul, IDENTITY};
+use unblock::motion::retarget::CanonicalMotion;
+use unblock::motion::skeleton::NUM_JOINTS;
 
 /// The shared mocap folder ($UNBLOCK_MOCAP, else ../shared/mocap); None (and a "skipped" line) when absent.
 pub fn mocap_dir() -> Option<PathBuf> {

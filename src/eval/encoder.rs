@@ -29,10 +29,12 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
-use crate::dataset::{MocapDataset, MODEL_FPS, WINDOW};
-use crate::features::{self, Normalizer, FEATURE_DIM};
-use crate::retarget::CanonicalMotion;
-use crate::skeleton::index_of;
+use crate::motion::features::{MODEL_FPS, WINDOW};
+use crate::model::Progress;
+use crate::train::dataset::MocapDataset;
+use crate::motion::features::{self, Normalizer, FEATURE_DIM};
+use crate::motion::retarget::CanonicalMotion;
+use crate::motion::skeleton::index_of;
 
 /// Foot channels per frame: for left ankle, left toe, right ankle, right toe: world velocity
 /// (x, y, z, m/s) and height above the window's lowest foot point (m).
@@ -47,7 +49,7 @@ pub fn foot_channels(raw: &[f32]) -> Vec<f32> {
         .map(|f| {
             let p = m.world_points(f);
             let g = |i: usize| [p[i][0] / 100.0, p[i][1] / 100.0, p[i][2] / 100.0];
-            let e = crate::metrics::end_site_point;
+            let e = crate::motion::metrics::end_site_point;
             [g(feet[0]), g(e(feet[0])), g(feet[1]), g(e(feet[1]))]
         })
         .collect();
@@ -112,8 +114,7 @@ pub struct EncoderTrainOptions {
     pub vel_weight: f64,
     pub acc_weight: f64,
     pub seed: u64,
-    pub progress: bool,
-    /// A progress line every this many steps.
+    /// A progress message every this many steps.
     pub log_every: usize,
     pub config: EncoderConfig,
 }
@@ -131,7 +132,6 @@ impl EncoderTrainOptions {
             vel_weight: 1.0,
             acc_weight: 0.5,
             seed,
-            progress: false,
             log_every: 100,
             config: EncoderConfig::default_for(FEATURE_DIM, WINDOW),
         }
@@ -487,10 +487,9 @@ pub fn motion_windows(m: &CanonicalMotion, norm: &Normalizer, stride: usize) -> 
 
 /// Trains the default encoder (see [`EncoderTrainOptions::new`]) on `ds`'s training windows and
 /// writes it to `out_dir`. About 0.7 M parameters.
-pub fn train_encoder(ds: &MocapDataset, out_dir: &Path, steps: usize, seed: u64, progress: bool) -> Result<EncoderSummary> {
-    let mut opts = EncoderTrainOptions::new(steps, seed);
-    opts.progress = progress;
-    train_encoder_with(ds, out_dir, &opts)
+pub fn train_encoder(ds: &MocapDataset, out_dir: &Path, steps: usize, seed: u64, progress: &mut dyn Progress) -> Result<EncoderSummary> {
+    let opts = EncoderTrainOptions::new(steps, seed);
+    train_encoder_with_progress(ds, out_dir, &opts, progress)
 }
 
 /// Per-channel RMS over rows of `d` values, floored at a tenth of the channel mean.
@@ -539,13 +538,22 @@ fn difference_scales(windows: &[Vec<f32>], d: usize) -> (Vec<f32>, Vec<f32>) {
 
 /// Trains an encoder with explicit options and writes it to `out_dir` (weights, then json).
 pub fn train_encoder_with(ds: &MocapDataset, out_dir: &Path, opts: &EncoderTrainOptions) -> Result<EncoderSummary> {
-    let (enc, summary) = fit_encoder(ds, opts)?;
+    train_encoder_with_progress(ds, out_dir, opts, &mut crate::model::progress::Silent)
+}
+
+/// As [`train_encoder_with`], reporting steps and the loss to `progress`.
+pub fn train_encoder_with_progress(ds: &MocapDataset, out_dir: &Path, opts: &EncoderTrainOptions, progress: &mut dyn Progress) -> Result<EncoderSummary> {
+    let (enc, summary) = fit_encoder_with_progress(ds, opts, progress)?;
     enc.save(out_dir)?;
     Ok(summary)
 }
 
 /// Trains an encoder in memory (nothing is written). Deterministic given `opts.seed`.
 pub fn fit_encoder(ds: &MocapDataset, opts: &EncoderTrainOptions) -> Result<(MotionEncoder, EncoderSummary)> {
+    fit_encoder_with_progress(ds, opts, &mut crate::model::progress::Silent)
+}
+
+fn fit_encoder_with_progress(ds: &MocapDataset, opts: &EncoderTrainOptions, progress: &mut dyn Progress) -> Result<(MotionEncoder, EncoderSummary)> {
     let cfg = &opts.config;
     cfg.validate()?;
     if cfg.feature_dim != FEATURE_DIM || cfg.window != WINDOW {
@@ -632,11 +640,12 @@ pub fn fit_encoder(ds: &MocapDataset, opts: &EncoderTrainOptions) -> Result<(Mot
         }
         opt.set_learning_rate(opts.lr_at(step));
         opt.step(&grads)?;
-        if opts.progress && (step % opts.log_every.max(1) == 0 || step == opts.steps) {
+        if step % opts.log_every.max(1) == 0 || step == opts.steps {
             let k = opts.log_every.max(1).min(losses.len());
             let recent = losses[losses.len() - k..].iter().sum::<f64>() / k as f64;
-            eprintln!("encoder step {step}/{}: loss {recent:.4} ({:.0} s)", opts.steps, start.elapsed().as_secs_f64());
+            progress.message(&format!("loss {recent:.4} ({:.0} s)", start.elapsed().as_secs_f64()));
         }
+        progress.advance(step, opts.steps);
     }
 
     let tail = 50.min(losses.len());

@@ -1,7 +1,7 @@
 //! Mocap folders -> training windows on the canonical body: manifest, split by take, cache, batches.
 //!
 //! Every BVH under the data folder goes through the same path a user's file does (rig mapping in
-//! [`crate::retarget`]), with the manifest's per-folder facts (true frame rate, bind pose, frames
+//! [`crate::motion::retarget`]), with the manifest's per-folder facts (true frame rate, bind pose, frames
 //! to drop). Takes are resampled to [`MODEL_FPS`] and cut into overlapping [`WINDOW`]-frame
 //! windows; takes shorter than a window are padded and masked. R's training condition follows
 //! Goel et al.: 2-10 real full-pose keys, each moved by up to ±0.25 s, linearly interpolated.
@@ -15,15 +15,13 @@ use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
-use crate::bvh::Bvh;
-use crate::features::{self, Normalizer, FEATURE_DIM};
-use crate::retarget::{BindPose, RigMapping, RigOverrides};
+use crate::motion::bvh::Bvh;
+use crate::motion::features::{self, Normalizer, FEATURE_DIM};
+use crate::motion::retarget::{BindPose, RigMapping, RigOverrides};
+use crate::model::Progress;
 use crate::train::{Batch, BatchSource, Split};
 
-/// The model's frame rate (the paper's 20 fps).
-pub const MODEL_FPS: f64 = 20.0;
-/// Frames per model window: 3 s at 20 fps.
-pub const WINDOW: usize = 60;
+pub use crate::motion::features::{MODEL_FPS, WINDOW};
 /// Key timing jitter in training conditions: ±0.25 s (the paper's ±5 frames at 20 fps).
 pub const KEY_SHIFT_FRAMES: i64 = 5;
 /// Window stride for training windows (0.25 s).
@@ -68,7 +66,7 @@ pub struct FolderEntry {
 
 impl Manifest {
     pub fn builtin() -> Manifest {
-        Manifest::parse(include_str!("../data/mocap.toml"), Path::new("data/mocap.toml")).expect("data/mocap.toml is valid")
+        Manifest::parse(include_str!("../../data/mocap.toml"), Path::new("data/mocap.toml")).expect("data/mocap.toml is valid")
     }
     pub fn parse(text: &str, origin: &Path) -> Result<Manifest> {
         toml::from_str(text).map_err(|e| anyhow::anyhow!("{}: {}", origin.display(), e))
@@ -243,8 +241,13 @@ fn windows_of(take: usize, frames: usize, stride: usize) -> Vec<(usize, usize, u
 
 impl MocapDataset {
     /// Loads (or reads from `cache_dir`) every BVH under `data_dir`.
-    pub fn load(data_dir: &Path, cache_dir: &Path, verbose: bool) -> Result<MocapDataset> {
-        let manifest_text = include_str!("../data/mocap.toml");
+    pub fn load(data_dir: &Path, cache_dir: &Path) -> Result<MocapDataset> {
+        Self::load_with_progress(data_dir, cache_dir, &mut crate::model::progress::Silent)
+    }
+
+    /// As [`MocapDataset::load`], reporting files loaded to `progress`.
+    pub fn load_with_progress(data_dir: &Path, cache_dir: &Path, progress: &mut dyn Progress) -> Result<MocapDataset> {
+        let manifest_text = include_str!("../../data/mocap.toml");
         let manifest = Manifest::builtin();
         if !data_dir.is_dir() {
             bail!("data folder {} does not exist (set --data or UNBLOCK_MOCAP)", data_dir.display());
@@ -254,13 +257,11 @@ impl MocapDataset {
         let cache_file = cache_dir.join(format!("dataset-{key:016x}.bin"));
         let takes = match read_cache(&cache_file) {
             Some(t) => {
-                if verbose {
-                    eprintln!("dataset: read cache {}", cache_file.display());
-                }
+                progress.message(&format!("read cache {}", cache_file.display()));
                 t
             }
             None => {
-                let takes = load_all(data_dir, &files, &manifest, verbose)?;
+                let takes = load_all(data_dir, &files, &manifest, progress)?;
                 write_cache(&cache_file, &takes)?;
                 takes
             }
@@ -383,7 +384,7 @@ impl BatchSource for MocapDataset {
     }
 }
 
-fn load_all(data_dir: &Path, files: &[PathBuf], manifest: &Manifest, verbose: bool) -> Result<Vec<Take>> {
+fn load_all(data_dir: &Path, files: &[PathBuf], manifest: &Manifest, progress: &mut dyn Progress) -> Result<Vec<Take>> {
     let rels: Vec<String> = files
         .iter()
         .map(|f| f.strip_prefix(data_dir).unwrap_or(f).to_string_lossy().replace('\\', "/"))
@@ -391,6 +392,8 @@ fn load_all(data_dir: &Path, files: &[PathBuf], manifest: &Manifest, verbose: bo
     let test_groups: std::collections::BTreeSet<String> = manifest.test.iter().map(|t| manifest.take_of(t)).collect();
     let threads = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1).min(4);
     let chunks: Vec<Vec<String>> = (0..threads).map(|i| rels.iter().skip(i).step_by(threads).cloned().collect()).collect();
+    let loaded_count = std::sync::atomic::AtomicUsize::new(0);
+    let loaded_count = &loaded_count;
     let results: Vec<Result<Vec<(String, Vec<f32>)>>> = std::thread::scope(|scope| {
         let handles: Vec<_> = chunks
             .iter()
@@ -400,9 +403,7 @@ fn load_all(data_dir: &Path, files: &[PathBuf], manifest: &Manifest, verbose: bo
                     let mut out = Vec::new();
                     for rel in chunk {
                         if let Some(f) = load_take(data_dir, rel, manifest, &mut bind_cache)? {
-                            if verbose {
-                                eprintln!("dataset: {rel}: {} frames at {MODEL_FPS} fps", f.len() / FEATURE_DIM);
-                            }
+                            loaded_count.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
                             out.push((rel.clone(), f));
                         }
                     }
@@ -410,6 +411,11 @@ fn load_all(data_dir: &Path, files: &[PathBuf], manifest: &Manifest, verbose: bo
                 })
             })
             .collect();
+        // Report from this thread while the loaders work (the callback is not shared with them).
+        while !handles.iter().all(|h| h.is_finished()) {
+            progress.advance(loaded_count.load(std::sync::atomic::Ordering::Relaxed), rels.len());
+            std::thread::sleep(std::time::Duration::from_millis(100));
+        }
         handles.into_iter().map(|h| h.join().expect("loader thread")).collect()
     });
     let mut loaded = Vec::new();

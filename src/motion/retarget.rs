@@ -12,12 +12,10 @@ use std::path::Path;
 
 use anyhow::{bail, Result};
 
-use crate::bvh::Bvh;
-use crate::kinematics::{
-    bvh_local_pose, cross, dot, forward_kinematics, mat_mul, mat_vec, normalize, norm, rotation_between, set_bvh_local_pose,
-    sub, transpose, Mat3, Vec3, IDENTITY,
-};
-use crate::skeleton::{self, JointMap, CANONICAL, NUM_JOINTS};
+use crate::motion::bvh::Bvh;
+use crate::motion::kinematics::{cross, dot, forward_kinematics, mat_mul, mat_vec, normalize, norm, rotation_between, sub, transpose, Mat3, Vec3, IDENTITY};
+use crate::motion::pose::{bvh_local_pose, set_bvh_local_pose};
+use crate::motion::skeleton::{self, JointMap, CANONICAL, NUM_JOINTS};
 
 /// Which pose of the source rig is its bind (rest) pose.
 #[derive(Clone, Debug)]
@@ -77,7 +75,7 @@ impl CanonicalMotion {
         let mut pts = p.to_vec();
         for (i, c) in CANONICAL.iter().enumerate() {
             if let Some(e) = c.end_site {
-                pts.push(crate::kinematics::add(p[i], mat_vec(&r[i], e)));
+                pts.push(crate::motion::kinematics::add(p[i], mat_vec(&r[i], e)));
             }
         }
         pts
@@ -166,7 +164,7 @@ fn world_axes(map: &JointMap, w: &PoseWorld, up_override: Option<usize>) -> (usi
         }
         None => snap_axis(sub(w.pos[src(map, "neck")], w.pos[src(map, "hip")]), None),
     };
-    let left_vec = crate::kinematics::add(
+    let left_vec = crate::motion::kinematics::add(
         sub(w.pos[src(map, "lThigh")], w.pos[src(map, "rThigh")]),
         sub(w.pos[src(map, "lShldr")], w.pos[src(map, "rShldr")]),
     );
@@ -233,7 +231,7 @@ fn derive_t_pose(bvh: &Bvh, map: &JointMap, frame: usize) -> (Vec<Mat3>, Vec<Vec
                     // Roll about the (now aligned) bone so the side vector lies along canonical left.
                     let axis = normalize(target);
                     let s = mat_vec(&g, mat_vec(&to_local, side_world));
-                    let flat = |v: Vec3| sub(v, crate::kinematics::scale(axis, dot(v, axis)));
+                    let flat = |v: Vec3| sub(v, crate::motion::kinematics::scale(axis, dot(v, axis)));
                     g = mat_mul(&rotation_between(flat(s), flat(side_target)), &g);
                 }
             }
@@ -392,7 +390,7 @@ impl RigMapping {
             local[c] = mat_mul(&transpose(&parent_world), &world[c]);
         }
         let hip = self.map.source[0].unwrap();
-        let root = crate::kinematics::scale(mat_vec(w, pw.pos[hip]), self.leg_scale);
+        let root = crate::motion::kinematics::scale(mat_vec(w, pw.pos[hip]), self.leg_scale);
         (local, root)
     }
 
@@ -431,7 +429,7 @@ impl RigMapping {
                 world.push(mat_mul(&parent_world, &rots[j]));
             }
             // Place the hip: through its own position channels, else by moving the file's root.
-            let target_hip = mat_vec(&wt, crate::kinematics::scale(motion.root[f], 1.0 / self.leg_scale));
+            let target_hip = mat_vec(&wt, crate::motion::kinematics::scale(motion.root[f], 1.0 / self.leg_scale));
             let (_, pos) = forward_kinematics(&parents, &rots, &trans);
             let shift = sub(target_hip, pos[hip]);
             let movable = if carry.joints[hip].channels.iter().any(|c| !c.is_rotation()) {
@@ -442,7 +440,7 @@ impl RigMapping {
             if let Some(m) = movable {
                 let parent_world = parents[m].map(|p| world[p]).unwrap_or(IDENTITY);
                 let d = mat_vec(&transpose(&parent_world), shift);
-                trans[m] = crate::kinematics::add(trans[m], d);
+                trans[m] = crate::motion::kinematics::add(trans[m], d);
             }
             set_bvh_local_pose(&mut out, f, &rots, &trans);
             // Keep Euler angles continuous between frames (no 360-degree flips).
@@ -472,7 +470,7 @@ fn foot_tip(bvh: &Bvh, bw: &PoseWorld, foot: usize) -> Option<Vec3> {
     if let Some(child) = bvh.children(foot).next() {
         return Some(bw.pos[child]);
     }
-    bvh.joints[foot].end_site.map(|e| crate::kinematics::add(bw.pos[foot], mat_vec(&bw.rot[foot], e)))
+    bvh.joints[foot].end_site.map(|e| crate::motion::kinematics::add(bw.pos[foot], mat_vec(&bw.rot[foot], e)))
 }
 
 /// Centimetres per unit from leg length (hip joint to ankle, 70-100 cm for adults).

@@ -6,9 +6,9 @@ use std::path::Path;
 use anyhow::{anyhow, Result};
 use plotters::prelude::*;
 
-use crate::kinematics::Vec3;
-use crate::retarget::CanonicalMotion;
-use crate::skeleton;
+use crate::motion::kinematics::Vec3;
+use crate::motion::retarget::CanonicalMotion;
+use crate::motion::skeleton;
 
 /// One row of the strip: a skeleton's world joint positions over time (Y up).
 pub struct Figure {

@@ -4,9 +4,14 @@
 //! to the first frame of the clip; y = height, absolute), then the 6D local rotation of each of
 //! the 19 canonical joints (the hip's is its world rotation).
 
-use crate::kinematics::{mat_to_6d, slerp_mat, sixd_to_mat, Mat3, Vec3};
-use crate::retarget::CanonicalMotion;
-use crate::skeleton::{mirror_partner, NUM_JOINTS};
+use crate::motion::kinematics::{mat_to_6d, slerp_mat, sixd_to_mat, Mat3, Vec3};
+use crate::motion::retarget::CanonicalMotion;
+use crate::motion::skeleton::{mirror_partner, NUM_JOINTS};
+
+/// The model's frame rate (the paper's 20 fps).
+pub const MODEL_FPS: f64 = 20.0;
+/// Frames per model window: 3 s at 20 fps.
+pub const WINDOW: usize = 60;
 
 pub const ROOT_DIMS: usize = 3;
 pub const FEATURE_DIM: usize = ROOT_DIMS + 6 * NUM_JOINTS;
@@ -39,7 +44,7 @@ pub fn from_features(features: &[f32], fps: f64, origin: [f64; 2]) -> CanonicalM
     for f in 0..frames {
         let row = &features[f * FEATURE_DIM..(f + 1) * FEATURE_DIM];
         root.push([(row[0] as f64 + origin[0]) * 100.0, row[1] as f64 * 100.0, (row[2] as f64 + origin[1]) * 100.0]);
-        let mut r = [crate::kinematics::IDENTITY; NUM_JOINTS];
+        let mut r = [crate::motion::kinematics::IDENTITY; NUM_JOINTS];
         for (j, m) in r.iter_mut().enumerate() {
             let o = rot_offset(j);
             let six: Vec<f64> = row[o..o + 6].iter().map(|v| *v as f64).collect();

@@ -75,131 +75,12 @@ pub const SCHEMA_VERSION: u32 = 1;
 pub const DEFAULT_POSED_TOLERANCE: f32 = 0.85;
 /// Default tolerance of joints a key leaves unposed.
 pub const DEFAULT_UNPOSED_TOLERANCE: f32 = 0.5;
-/// Default DDIM step count.
-pub const DEFAULT_DDIM_STEPS: usize = 50;
-/// Default DDPM step count.
-pub const DEFAULT_DDPM_STEPS: usize = 1000;
 /// Default guidance weight for [`Method::Guidance`].
 pub const DEFAULT_GUIDANCE_WEIGHT: f32 = 1.0;
 /// Default soft-mask width in seconds for [`Method::SoftMask`].
 pub const DEFAULT_SOFTMASK_WIDTH: f32 = 0.5;
 
-/// How the blocking constrains the sampler.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub enum Method {
-    /// Constraint refinement of the keys with per-joint tolerances (the paper's method).
-    #[default]
-    Refine,
-    /// R alone on the blocking as authored (every tolerance 1).
-    NoTolerance,
-    /// Blend R's and U's x0 predictions, R weighted by the tolerance on key frames only.
-    Blend,
-    /// As `Blend`, the weight falling linearly to 0 over the soft-mask width around each key.
-    SoftMask,
-    /// U with reconstruction guidance towards the keys' posed joints.
-    Guidance,
-    /// CondMDI-style: R with the keys' posed joints imposed exactly at their frames.
-    Inbetween,
-}
-
-impl Method {
-    /// All methods, in documentation order.
-    pub const ALL: [Method; 6] = [
-        Method::Refine,
-        Method::NoTolerance,
-        Method::Blend,
-        Method::SoftMask,
-        Method::Guidance,
-        Method::Inbetween,
-    ];
-
-    /// The name used in the sidecar and on the command line.
-    pub fn name(self) -> &'static str {
-        match self {
-            Method::Refine => "refine",
-            Method::NoTolerance => "no-tolerance",
-            Method::Blend => "blend",
-            Method::SoftMask => "softmask",
-            Method::Guidance => "guidance",
-            Method::Inbetween => "inbetween",
-        }
-    }
-}
-
-impl fmt::Display for Method {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(self.name())
-    }
-}
-
-impl FromStr for Method {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
-        Method::ALL
-            .iter()
-            .copied()
-            .find(|m| m.name() == s)
-            .ok_or_else(|| {
-                format!(
-                    "unknown method `{s}`; expected one of: {}",
-                    names(Method::ALL.iter().map(|m| m.name()))
-                )
-            })
-    }
-}
-
-/// The sampler family.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub enum SamplerKind {
-    /// Deterministic DDIM sampling (few steps).
-    #[default]
-    Ddim,
-    /// Ancestral DDPM sampling (the full schedule).
-    Ddpm,
-}
-
-impl SamplerKind {
-    /// All kinds.
-    pub const ALL: [SamplerKind; 2] = [SamplerKind::Ddim, SamplerKind::Ddpm];
-
-    /// The name used in the sidecar and on the command line.
-    pub fn name(self) -> &'static str {
-        match self {
-            SamplerKind::Ddim => "ddim",
-            SamplerKind::Ddpm => "ddpm",
-        }
-    }
-
-    /// Default number of denoising steps for this kind.
-    pub fn default_steps(self) -> usize {
-        match self {
-            SamplerKind::Ddim => DEFAULT_DDIM_STEPS,
-            SamplerKind::Ddpm => DEFAULT_DDPM_STEPS,
-        }
-    }
-}
-
-impl fmt::Display for SamplerKind {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(self.name())
-    }
-}
-
-impl FromStr for SamplerKind {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
-        SamplerKind::ALL
-            .iter()
-            .copied()
-            .find(|k| k.name() == s)
-            .ok_or_else(|| {
-                format!(
-                    "unknown sampler kind `{s}`; expected one of: {}",
-                    names(SamplerKind::ALL.iter().map(|k| k.name()))
-                )
-            })
-    }
-}
+pub use crate::model::method::{Method, SamplerKind, DEFAULT_DDIM_STEPS, DEFAULT_DDPM_STEPS};
 
 /// Default refinement interval for a step count: a tenth of the steps, at least 1
 /// (the paper refines every 100 of 1000 DDPM steps).
@@ -696,16 +577,18 @@ impl Ctx<'_> {
             .span()
             .map(|s| offset_to_pos(self.text, s.start))
             .unwrap_or(Pos { line: 1, column: 1 });
+        let message = e
+            .message()
+            .trim_end()
+            .replace('\n', "; ")
+            .replace("expected i64", "expected an integer")
+            .replace("expected f64", "expected a number");
         SidecarError::Toml {
             path: self.origin.to_path_buf(),
             line: p.line,
             column: p.column,
-            message: e
-                .message()
-                .trim_end()
-                .replace('\n', "; ")
-                .replace("expected i64", "expected an integer")
-                .replace("expected f64", "expected a number"),
+            // toml says nothing for some syntax errors (`bind_frame =` at the end of a file).
+            message: if message.is_empty() { "invalid TOML here (a value missing after '='?)".to_string() } else { message },
         }
     }
 
@@ -869,11 +752,36 @@ impl Sidecar {
         joint_names: &[String],
         num_frames: usize,
     ) -> Result<Sidecar, SidecarError> {
-        let text = std::fs::read_to_string(path).map_err(|source| SidecarError::Io {
+        let bytes = std::fs::read(path).map_err(|source| SidecarError::Io {
             path: path.to_path_buf(),
             source,
         })?;
-        Self::parse(&text, path, joint_names, num_frames)
+        Self::parse_bytes(&bytes, path, joint_names, num_frames)
+    }
+
+    /// Parses the bytes of a sidecar: UTF-8, with or without a byte-order mark. UTF-16 (what
+    /// Notepad saves as "Unicode") and other encodings are refused with a hint.
+    pub fn parse_bytes(
+        bytes: &[u8],
+        origin: &Path,
+        joint_names: &[String],
+        num_frames: usize,
+    ) -> Result<Sidecar, SidecarError> {
+        let not_text = |message: String| SidecarError::Toml { path: origin.to_path_buf(), line: 1, column: 1, message };
+        if bytes.starts_with(&[0xFF, 0xFE]) || bytes.starts_with(&[0xFE, 0xFF]) {
+            return Err(not_text("the file is UTF-16 text (Notepad's \"Unicode\"); save it as UTF-8".into()));
+        }
+        let bytes = bytes.strip_prefix(&[0xEF, 0xBB, 0xBF]).unwrap_or(bytes);
+        let text = std::str::from_utf8(bytes).map_err(|e| {
+            let line = bytes[..e.valid_up_to()].iter().filter(|&&b| b == b'\n').count() + 1;
+            SidecarError::Toml {
+                path: origin.to_path_buf(),
+                line,
+                column: 1,
+                message: format!("not UTF-8 text (byte {}); save the file as UTF-8", e.valid_up_to()),
+            }
+        })?;
+        Self::parse(text, origin, joint_names, num_frames)
     }
 
     /// Parses sidecar `text`; `origin` is the file name used in error messages.
@@ -1135,8 +1043,8 @@ impl Sidecar {
         num_frames: usize,
     ) -> Result<Option<Sidecar>, SidecarError> {
         let path = Self::path_for(bvh);
-        match std::fs::read_to_string(&path) {
-            Ok(text) => Self::parse(&text, &path, joint_names, num_frames).map(Some),
+        match std::fs::read(&path) {
+            Ok(bytes) => Self::parse_bytes(&bytes, &path, joint_names, num_frames).map(Some),
             Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
             Err(source) => Err(SidecarError::Io { path, source }),
         }

@@ -11,22 +11,25 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use anyhow::{bail, Context, Result};
+use anyhow::Result;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
-use crate::blocking::{self, Blocking};
-use crate::bvh::Bvh;
-use crate::dataset::MODEL_FPS;
-use crate::diffusion::Schedule;
-use crate::features::{self, Normalizer, FEATURE_DIM};
-use crate::metrics;
-use crate::model::Denoiser;
-use crate::refine::{self, MethodParams, ModelKey, SamplerConfig, SamplerKind, WindowProblem};
-use crate::retarget::{BindPose, CanonicalMotion, RigMapping, RigOverrides};
-use crate::sidecar::Sidecar;
-use crate::skeleton::{self, CANONICAL, NUM_JOINTS};
+use crate::detail::blocking::{self, Blocking};
+use crate::detail::error::DetailError;
+use crate::detail::options::DetailOptions;
+use crate::detail::sidecar::SidecarError;
+use crate::model::{Prior, Progress};
+use crate::motion::bvh::BvhError;
+use crate::motion::bvh::Bvh;
+use crate::motion::features::MODEL_FPS;
+use crate::motion::features::{self, FEATURE_DIM};
+use crate::motion::metrics;
+use crate::model::refine::{self, MethodParams, ModelKey, WindowProblem};
+use crate::motion::retarget::{BindPose, CanonicalMotion, RigMapping, RigOverrides};
+use crate::detail::sidecar::Sidecar;
+use crate::motion::skeleton::{self, CANONICAL, NUM_JOINTS};
 
 /// Frames two consecutive windows of a long shot share (1 s at the model rate).
 pub const OVERLAP_FRAMES: usize = 20;
@@ -46,9 +49,29 @@ pub struct Shot {
 
 impl Shot {
     /// Reads the BVH, its sidecar (if any) and maps its rig.
-    pub fn open(path: &Path) -> Result<Shot> {
-        let bvh = Bvh::load(path)?;
-        let sidecar = Sidecar::load_beside(path, &bvh.joint_names(), bvh.num_frames())?;
+    pub fn open(path: &Path) -> Result<Shot, DetailError> {
+        let bytes = std::fs::read(path).map_err(|source| BvhError::Io { path: path.to_owned(), source })?;
+        let sidecar_path = Sidecar::path_for(path);
+        let sidecar = match std::fs::read(&sidecar_path) {
+            Ok(b) => Some(b),
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => None,
+            Err(source) => return Err(SidecarError::Io { path: sidecar_path, source }.into()),
+        };
+        Shot::parse(path, &bytes, sidecar.as_deref())
+    }
+
+    /// As [`Shot::open`] from contents already read (the daemon hashes what it details).
+    /// `sidecar`: the bytes of `path`'s sidecar, if it has one.
+    pub fn parse(path: &Path, bvh_bytes: &[u8], sidecar: Option<&[u8]>) -> Result<Shot, DetailError> {
+        Shot::parse_inner(path, bvh_bytes, sidecar).map_err(|e| DetailError::from_input(path, e))
+    }
+
+    fn parse_inner(path: &Path, bvh_bytes: &[u8], sidecar_bytes: Option<&[u8]>) -> Result<Shot> {
+        let bvh = Bvh::parse(bvh_bytes, path)?;
+        let sidecar = match sidecar_bytes {
+            Some(b) => Some(Sidecar::parse_bytes(b, &Sidecar::path_for(path), &bvh.joint_names(), bvh.num_frames())?),
+            None => None,
+        };
         let overrides = match &sidecar {
             Some(s) => RigOverrides {
                 map: s.rig.map.clone(),
@@ -69,12 +92,19 @@ impl Shot {
             None => BindPose::Auto,
         };
         let mapping = RigMapping::new(&bvh, &bind, &overrides, path)?;
-        let blocking = blocking::extract(&bvh, &mapping, sidecar.as_ref());
+        let canonical = mapping.to_canonical(&bvh);
+        let blocking = blocking::extract(&bvh, &mapping, sidecar.as_ref(), None, &canonical).map_err(|m| anyhow::anyhow!("{}: {m}", path.display()))?;
         if let (Some(s), None) = (&sidecar, sidecar.as_ref().and_then(|s| s.keys.as_ref())) {
             s.check_detected_keys(&blocking.keys.iter().map(|k| k.frame).collect::<Vec<_>>())?;
         }
-        let canonical = mapping.to_canonical(&bvh);
         Ok(Shot { path: path.to_owned(), bvh, sidecar, mapping, blocking, canonical })
+    }
+
+    /// Chooses the keys again by `spec` (the command line's `--keys`).
+    pub fn with_keys(mut self, spec: &blocking::KeySpec) -> Result<Shot, DetailError> {
+        self.blocking = blocking::extract(&self.bvh, &self.mapping, self.sidecar.as_ref(), Some(spec), &self.canonical)
+            .map_err(|message| DetailError::Input { file: self.path.clone(), message })?;
+        Ok(self)
     }
 
     /// The user's name of the joint playing canonical joint `c`.
@@ -98,56 +128,7 @@ impl Shot {
     }
 }
 
-/// How to detail.
-#[derive(Clone, Debug)]
-pub struct DetailOptions {
-    pub method: MethodParams,
-    pub sampler: SamplerConfig,
-    /// `--tolerance c`: the same C on every joint of every key.
-    pub tolerance: Option<f32>,
-    pub seed: u64,
-}
-
-/// The default model and the things sampling needs beside it.
-pub struct Prior {
-    pub model: Denoiser,
-    pub schedule: Schedule,
-    pub normalizer: Normalizer,
-    pub dir: PathBuf,
-}
-
-impl Prior {
-    pub fn load(dir: &Path) -> Result<Prior> {
-        let model = Denoiser::load(dir).with_context(|| format!("loading model from {}", dir.display()))?;
-        if model.meta.norm_mean.len() != FEATURE_DIM {
-            bail!("{}: model has no normalisation statistics for {FEATURE_DIM} features", dir.display());
-        }
-        let normalizer = Normalizer { mean: model.meta.norm_mean.clone(), std: model.meta.norm_std.clone() };
-        let schedule = Schedule::from_config(&model.meta.schedule);
-        Ok(Prior { model, schedule, normalizer, dir: dir.to_owned() })
-    }
-
-    /// Finds the default model: $UNBLOCK_MODEL, ./models/default, or models/default beside the
-    /// repository the binary was built in. The error lists every place it looked.
-    pub fn find_default() -> Result<PathBuf> {
-        let mut tried = Vec::new();
-        let mut candidates: Vec<PathBuf> = Vec::new();
-        if let Some(p) = std::env::var_os("UNBLOCK_MODEL") {
-            candidates.push(PathBuf::from(p));
-        }
-        candidates.push(PathBuf::from("models/default"));
-        candidates.push(Path::new(env!("CARGO_MANIFEST_DIR")).join("models/default"));
-        for c in candidates {
-            if c.join(crate::model::MODEL_FILE).is_file() {
-                return Ok(c);
-            }
-            tried.push(c.display().to_string());
-        }
-        bail!("no model found; looked in: {} (train one with `unblock train`, or pass --model DIR)", tried.join(", "))
-    }
-}
-
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct KeyReport {
     /// 0-based frame of the input file where the key was authored.
     pub authored_frame: usize,
@@ -165,7 +146,7 @@ pub struct KeyReport {
     pub key_error_all_m: f64,
 }
 
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct SamplerReport {
     pub kind: String,
     pub steps: usize,
@@ -173,7 +154,7 @@ pub struct SamplerReport {
     pub ground_fix: bool,
 }
 
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ClipMetrics {
     /// Fraction of foot-frames in contact that slide faster than 0.5 m/s (at the model rate).
     pub foot_skate: f64,
@@ -183,14 +164,14 @@ pub struct ClipMetrics {
     pub seam_jitter_ratio: Option<f64>,
 }
 
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Timing {
     pub sampling_s: f64,
     pub total_s: f64,
 }
 
 /// `out.report.json`, schema 1.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Report {
     pub schema: u32,
     pub input: String,
@@ -204,9 +185,16 @@ pub struct Report {
     pub fps: f64,
     pub frames: usize,
     pub windows: usize,
+    /// How the keys were found: "stepped", "sidecar", "--keys", "auto (motion extremes)", ...
+    #[serde(default)]
+    pub keys_from: String,
     pub keys: Vec<KeyReport>,
     pub metrics: ClipMetrics,
     pub timing: Timing,
+    /// Hash of what produced this output (BVH + sidecar + model + options), set by the
+    /// watch-folder daemon so a restart re-runs only what changed.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub content_hash: Option<String>,
 }
 
 /// A detailed shot.
@@ -215,6 +203,26 @@ pub struct Detailed {
     pub report: Report,
     /// The output on the canonical body at the model rate.
     pub model_rate: CanonicalMotion,
+}
+
+impl Detailed {
+    /// Writes the BVH to `out` and the report to `out.report.json`, each atomically. Refuses,
+    /// writing nothing, if any output value is not finite (nothing non-finite leaves the program).
+    pub fn write(&mut self, out: &Path) -> Result<PathBuf, DetailError> {
+        if let Some(i) = self.bvh.motion.iter().position(|v| !v.is_finite()) {
+            let frame = i / self.bvh.num_channels.max(1);
+            return Err(DetailError::Output(anyhow::anyhow!(
+                "{}: not written: frame {frame} of the output holds a non-finite value",
+                out.display()
+            )));
+        }
+        self.report.output = out.display().to_string();
+        let report = report_path(out);
+        let json = serde_json::to_string_pretty(&self.report).map_err(|e| DetailError::Output(e.into()))?;
+        self.bvh.save(out).map_err(DetailError::Output)?;
+        crate::atomic::write(&report, json.as_bytes()).map_err(DetailError::Output)?;
+        Ok(report)
+    }
 }
 
 /// Label of a method with its parameters, as the benchmark names rows.
@@ -246,25 +254,28 @@ pub fn window_starts(n: usize, window: usize) -> Vec<usize> {
     starts
 }
 
-/// Details a shot.
-pub fn detail(prior: &Prior, shot: &Shot, opts: &DetailOptions) -> Result<Detailed> {
-    let started = Instant::now();
+/// Details a shot. `progress` hears of every denoising step and can stop the run.
+pub fn detail(prior: &Prior, shot: &Shot, opts: &DetailOptions, progress: &mut dyn Progress) -> Result<Detailed, DetailError> {
     let keys = &shot.blocking.keys;
-    if shot.blocking.dense {
-        bail!(
-            "{}: every frame differs, so keys cannot be detected; list them in {} as keys = [0, 12, ...]",
-            shot.path.display(),
-            Sidecar::path_for(&shot.path).display()
-        );
-    }
+    let input = |message: String| DetailError::Input { file: shot.path.clone(), message };
     if keys.len() < 2 {
-        bail!("{}: detailing needs at least 2 keys, found {}", shot.path.display(), keys.len());
+        return Err(input(format!(
+            "detailing needs at least 2 keys, found {} (list them in {} as keys = [0, 12, ...] or pass --keys auto)",
+            keys.len(),
+            Sidecar::path_for(&shot.path).display()
+        )));
     }
     if let Some(c) = opts.tolerance {
-        if !(0.0..=1.0).contains(&c) {
-            bail!("--tolerance must be in [0, 1], got {c}");
+        if !(c.is_finite() && (0.0..=1.0).contains(&c)) {
+            return Err(DetailError::Options { setting: "tolerance", message: format!("must be in [0, 1], got {c}") });
         }
     }
+    detail_checked(prior, shot, opts, progress).map_err(DetailError::from_sampling)
+}
+
+fn detail_checked(prior: &Prior, shot: &Shot, opts: &DetailOptions, progress: &mut dyn Progress) -> Result<Detailed> {
+    let started = Instant::now();
+    let keys = &shot.blocking.keys;
     let fps = shot.bvh.fps();
     let frames = shot.bvh.num_frames();
     let n = model_frames(frames, fps);
@@ -289,6 +300,13 @@ pub fn detail(prior: &Prior, shot: &Shot, opts: &DetailOptions) -> Result<Detail
     let starts = window_starts(n, window);
     let sampling = Instant::now();
     let mut seams = Vec::new();
+    let total_steps = starts.len() * opts.sampler.steps_per_window(prior.schedule.timesteps());
+    let mut steps_done = 0usize;
+    let mut on_step = || {
+        let go_on = progress.advance(steps_done, total_steps);
+        steps_done += 1;
+        go_on
+    };
     let mut done = 0usize; // model frames already produced
     for &s in &starts {
         let valid = window.min(n - s);
@@ -313,7 +331,7 @@ pub fn detail(prior: &Prior, shot: &Shot, opts: &DetailOptions) -> Result<Detail
             })
             .collect();
         let problem = WindowProblem { valid, keys: model_keys, carried };
-        let sampled = refine::sample_window(&prior.model, &prior.schedule, &prior.normalizer, &problem, opts.method, &opts.sampler, &mut rng)?;
+        let sampled = refine::sample_window(prior, &problem, opts.method, &opts.sampler, &mut rng, &mut on_step)?;
         let mut rows = sampled.features;
         refine::shift_root(&mut rows, dx, dz);
         // Cross-fade the overlap from the previous window's frames to the new ones.
@@ -330,6 +348,7 @@ pub fn detail(prior: &Prior, shot: &Shot, opts: &DetailOptions) -> Result<Detail
         out[s * FEATURE_DIM..(s + valid) * FEATURE_DIM].copy_from_slice(&rows);
         done = s + valid;
     }
+    progress.advance(total_steps, total_steps);
     let sampling_s = sampling.elapsed().as_secs_f64();
 
     let model_rate = features::from_features(&out, MODEL_FPS, origin);
@@ -339,12 +358,17 @@ pub fn detail(prior: &Prior, shot: &Shot, opts: &DetailOptions) -> Result<Detail
     // Retiming: where each key ended up in the final output.
     let (out_rows, _) = features::to_features(&file_rate, Some(origin));
     let search = (0.5 * fps).round() as i64;
+    let probes: Vec<ModelKey> = keys
+        .iter()
+        .enumerate()
+        .map(|(i, k)| ModelKey { frame: k.frame as i64, pose: key_rows[i].clone(), tolerance: tolerances[i], posed: k.posed })
+        .collect();
+    let landed = refine::retime(&probes, &out_rows, frames, search);
     let key_reports = keys
         .iter()
         .enumerate()
         .map(|(i, k)| {
-            let probe = ModelKey { frame: k.frame as i64, pose: key_rows[i].clone(), tolerance: tolerances[i], posed: k.posed };
-            let detailed = refine::best_match(&probe, &out_rows, frames, search);
+            let detailed = landed[i];
             let pose = metrics::KeyPose { frame: k.frame, rot: shot.canonical.rot[k.frame], posed: k.posed };
             let (ke, ke_all) = metrics::key_error(&file_rate, &[pose]);
             let posed_c: Vec<f32> = (0..NUM_JOINTS).filter(|&j| k.posed[j]).map(|j| tolerances[i][j]).collect();
@@ -372,22 +396,21 @@ pub fn detail(prior: &Prior, shot: &Shot, opts: &DetailOptions) -> Result<Detail
         method: opts.method.name().to_string(),
         method_label: method_label(&opts.method, opts.tolerance),
         sampler: SamplerReport {
-            kind: match opts.sampler.kind {
-                SamplerKind::Ddim => "ddim".into(),
-                SamplerKind::Ddpm => "ddpm".into(),
-            },
-            steps: if opts.sampler.kind == SamplerKind::Ddpm { prior.schedule.timesteps() } else { opts.sampler.steps },
+            kind: opts.sampler.kind.name().into(),
+            steps: opts.sampler.steps_per_window(prior.schedule.timesteps()),
             refine_every: opts.sampler.refine_every,
             ground_fix: opts.sampler.ground_fix,
         },
         seed: opts.seed,
-        model: prior.dir.display().to_string(),
+        model: prior.source.clone(),
         fps,
         frames,
         windows: starts.len(),
+        keys_from: shot.blocking.source.clone(),
         keys: key_reports,
         metrics: ClipMetrics { foot_skate: metrics::foot_skate(&model_rate), jitter: whole_jitter, seam_jitter_ratio },
         timing: Timing { sampling_s, total_s: started.elapsed().as_secs_f64() },
+        content_hash: None,
     };
     Ok(Detailed { bvh, report, model_rate })
 }
@@ -422,8 +445,9 @@ pub fn slice(m: &CanonicalMotion, lo: usize, hi: usize) -> CanonicalMotion {
 }
 
 /// Where the output goes: `--out`, else `shot.detailed.bvh` beside the input; with several
-/// samples `out.1.bvh` … `out.K.bvh`. Never the input itself.
-pub fn output_paths(input: &Path, out: Option<&Path>, samples: usize) -> Result<Vec<PathBuf>> {
+/// samples `out.1.bvh` … `out.K.bvh`. Refused, by file identity and not by path text: the input
+/// itself, its sidecar, and anything that exists but is not a regular file (a FIFO, a device).
+pub fn output_paths(input: &Path, out: Option<&Path>, samples: usize) -> Result<Vec<PathBuf>, DetailError> {
     let base = match out {
         Some(o) => o.to_owned(),
         None => input.with_extension("detailed.bvh"),
@@ -434,14 +458,53 @@ pub fn output_paths(input: &Path, out: Option<&Path>, samples: usize) -> Result<
         let stem = base.with_extension("");
         (1..=samples).map(|i| PathBuf::from(format!("{}.{i}.bvh", stem.display()))).collect()
     };
-    let input_abs = std::fs::canonicalize(input).unwrap_or_else(|_| input.to_owned());
+    let protected = [(input.to_owned(), "the input"), (Sidecar::path_for(input), "the input's sidecar")];
     for p in &paths {
-        let abs = p.parent().filter(|d| !d.as_os_str().is_empty()).and_then(|d| std::fs::canonicalize(d).ok()).map(|d| d.join(p.file_name().unwrap()));
-        if abs.as_deref() == Some(input_abs.as_path()) || p == input {
-            bail!("refusing to write over the input {}", input.display());
+        for written in [p.clone(), report_path(p)] {
+            for (q, what) in &protected {
+                if same_file(&written, q) {
+                    return Err(DetailError::Refused(format!("refusing to write over {what} {} (output {})", q.display(), written.display())));
+                }
+            }
+            if let Ok(meta) = std::fs::metadata(&written) {
+                if !meta.is_file() {
+                    return Err(DetailError::Refused(format!("refusing to write {}: it exists and is not a regular file", written.display())));
+                }
+            }
         }
     }
     Ok(paths)
+}
+
+/// True when `a` and `b` name one file: the same inode, or (for a file not yet written) the same
+/// canonical folder and name.
+fn same_file(a: &Path, b: &Path) -> bool {
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::MetadataExt;
+        if let (Ok(x), Ok(y)) = (std::fs::metadata(a), std::fs::metadata(b)) {
+            return x.dev() == y.dev() && x.ino() == y.ino();
+        }
+    }
+    let canonical = |p: &Path| -> Option<PathBuf> {
+        if let Ok(c) = std::fs::canonicalize(p) {
+            return Some(c);
+        }
+        let dir = p.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
+        Some(std::fs::canonicalize(dir).ok()?.join(p.file_name()?))
+    };
+    match (canonical(a), canonical(b)) {
+        (Some(x), Some(y)) => x == y,
+        _ => a == b,
+    }
+}
+
+/// `x.detailed.bvh` and `x.detailed.3.bvh` are this tool's outputs, not blocking.
+pub fn is_detail_output(file: &Path) -> bool {
+    let name = file.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    let stem = name.strip_suffix(".bvh").unwrap_or(&name);
+    let stem = stem.rsplit_once('.').filter(|(_, n)| n.chars().all(|c| c.is_ascii_digit())).map(|(s, _)| s).unwrap_or(stem);
+    stem.ends_with(".detailed")
 }
 
 /// `out.bvh` -> `out.report.json`.

@@ -54,7 +54,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
-use crate::diffusion::{randn_tensor, Schedule, ScheduleConfig};
+use crate::model::diffusion::{randn_tensor, Schedule, ScheduleConfig};
 use crate::atomic::write_with as write_atomic;
 use crate::model::{Denoiser, ModelConfig, ModelMeta, MODEL_FILE};
 
@@ -85,6 +85,10 @@ pub struct TrainOptions {
     pub cond_drop: f32,
     /// Weight of the masked velocity (frame difference) MSE next to the x0 MSE.
     pub velocity_weight: f32,
+    /// Decay of the exponential moving average of the weights kept for sampling (saved in
+    /// `out_dir/ema/`); 0 keeps none.
+    #[serde(default)]
+    pub ema_decay: f64,
     pub seed: u64,
     pub checkpoint_every: usize,
     pub eval_every: usize,
@@ -97,7 +101,6 @@ pub struct TrainOptions {
     pub stop_after: Option<usize>,
     pub model: ModelConfig,
     pub schedule: ScheduleConfig,
-    pub progress: bool,
 }
 
 impl TrainOptions {
@@ -116,6 +119,7 @@ impl TrainOptions {
             grad_clip: 1.0,
             cond_drop: 0.15,
             velocity_weight: 1.0,
+            ema_decay: 0.999,
             seed: 0,
             checkpoint_every: 500,
             eval_every: 250,
@@ -124,7 +128,6 @@ impl TrainOptions {
             stop_after: None,
             model,
             schedule: ScheduleConfig::default(),
-            progress: true,
         }
     }
 
@@ -150,6 +153,58 @@ pub struct TrainSummary {
     /// Wall time of all sessions together.
     pub wall_s: f64,
     pub params: usize,
+}
+
+/// Folder (inside a run's directory) holding the EMA weights as a loadable model.
+pub const EMA_DIR: &str = "ema";
+
+/// Exponential moving average of the weights, warmed up as min(decay, (1+n)/(10+n)) so early
+/// averages are not dominated by the random init.
+struct Ema {
+    decay: f64,
+    /// (name, live parameter, average), sorted by name.
+    params: Vec<(String, Tensor, Tensor)>,
+}
+
+impl Ema {
+    fn new(model: &Denoiser, decay: f64) -> candle_core::Result<Self> {
+        let mut params: Vec<(String, Tensor, Tensor)> = model
+            .named_params()
+            .iter()
+            .map(|(n, t)| Ok((n.clone(), t.clone(), t.detach().copy()?)))
+            .collect::<candle_core::Result<_>>()?;
+        params.sort_by(|a, b| a.0.cmp(&b.0));
+        Ok(Ema { decay, params })
+    }
+
+    fn update(&mut self, step: usize) -> candle_core::Result<()> {
+        let d = self.decay.min((1.0 + step as f64) / (10.0 + step as f64));
+        for (_, live, avg) in &mut self.params {
+            *avg = ((&*avg * d)? + (live.detach() * (1.0 - d))?)?;
+        }
+        Ok(())
+    }
+
+    fn named(&self) -> Vec<(String, Tensor)> {
+        self.params.iter().map(|(n, _, a)| (n.clone(), a.clone())).collect()
+    }
+
+    /// Reads averages saved by an earlier session (absent: start from the live weights).
+    fn load(&mut self, dir: &Path) -> anyhow::Result<()> {
+        let path = dir.join(MODEL_FILE);
+        if !path.exists() {
+            return Ok(());
+        }
+        let mut map = candle_core::safetensors::load(&path, &Device::Cpu).with_context(|| format!("reading {}", path.display()))?;
+        for (name, live, avg) in &mut self.params {
+            let t = map.remove(name.as_str()).with_context(|| format!("{}: no {name}", path.display()))?;
+            if t.dims() != live.dims() {
+                bail!("{}: {name} has shape {:?}, the model {:?}", path.display(), t.dims(), live.dims());
+            }
+            *avg = t;
+        }
+        Ok(())
+    }
 }
 
 /// `train_state.json`: the commit record of a checkpoint. It is written last, and the
@@ -498,6 +553,12 @@ fn truncate_log(path: &Path, max_step: usize) -> anyhow::Result<()> {
 
 /// Trains (or resumes training of) the denoiser on `source` and checkpoints to `out_dir`.
 pub fn train(source: &dyn BatchSource, opts: &TrainOptions) -> anyhow::Result<TrainSummary> {
+    train_with_progress(source, opts, &mut crate::model::progress::Silent)
+}
+
+/// As [`train`], reporting steps, losses and warnings to `progress`; `false` from it stops the
+/// run after a checkpoint (as a kill would, but clean).
+pub fn train_with_progress(source: &dyn BatchSource, opts: &TrainOptions, progress: &mut dyn crate::model::Progress) -> anyhow::Result<TrainSummary> {
     tune_allocator();
     let dir = &opts.out_dir;
     std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
@@ -529,7 +590,7 @@ pub fn train(source: &dyn BatchSource, opts: &TrainOptions) -> anyhow::Result<Tr
     }
     let model_cfg = match &previous {
         Some(s) if s.model != opts.model => {
-            eprintln!("resume: using the checkpoint's model config, not the one given");
+            progress.warn("resume: using the checkpoint's model config, not the one given");
             s.model.clone()
         }
         Some(s) => s.model.clone(),
@@ -537,12 +598,13 @@ pub fn train(source: &dyn BatchSource, opts: &TrainOptions) -> anyhow::Result<Tr
     };
     let (mut model, mut varmap) = Denoiser::fresh(&model_cfg, opts.seed)?;
     let (mean, std) = source.normalisation();
-    model.meta = ModelMeta {
+    model.set_meta(ModelMeta {
         norm_mean: mean,
         norm_std: std,
         schedule: opts.schedule.clone(),
-    };
+    });
     let mut opt = AdamW::new(&varmap)?;
+    let mut ema = if opts.ema_decay > 0.0 { Some(Ema::new(&model, opts.ema_decay)?) } else { None };
 
     let mut step = 0usize;
     let mut elapsed_before = 0.0;
@@ -569,6 +631,10 @@ pub fn train(source: &dyn BatchSource, opts: &TrainOptions) -> anyhow::Result<Tr
         }
         varmap.load(dir.join(MODEL_FILE))?;
         opt.load(&dir.join(OPTIMIZER_FILE))?;
+        if let Some(ema) = &mut ema {
+            *ema = Ema::new(&model, opts.ema_decay)?;
+            ema.load(&dir.join(EMA_DIR))?;
+        }
         if opt.step != state.step {
             bail!(
                 "optimizer is at step {} but train_state says {}",
@@ -587,25 +653,14 @@ pub fn train(source: &dyn BatchSource, opts: &TrainOptions) -> anyhow::Result<Tr
     let mut log = std::fs::OpenOptions::new().append(true).open(&log_path)?;
 
     let end = opts.stop_after.map_or(opts.steps, |s| s.min(opts.steps));
-    let bar = if opts.progress {
-        let bar = indicatif::ProgressBar::new(opts.steps as u64);
-        bar.set_style(
-            indicatif::ProgressStyle::with_template(
-                "{bar:30} {pos}/{len} [{elapsed_precise}<{eta_precise}] {per_sec} {msg}",
-            )
-            .unwrap(),
-        );
-        bar.set_position(step as u64);
-        bar.reset_eta();
-        bar
-    } else {
-        indicatif::ProgressBar::hidden()
-    };
     let started = Instant::now();
     let (frames, dim) = (source.window_len(), source.feature_dim());
 
-    let checkpoint = |model: &Denoiser, opt: &AdamW, state: TrainState| -> anyhow::Result<()> {
+    let checkpoint = |model: &Denoiser, opt: &AdamW, ema: Option<&Ema>, state: TrainState| -> anyhow::Result<()> {
         model.save(dir)?;
+        if let Some(ema) = ema {
+            model.save_weights(&dir.join(EMA_DIR), &ema.named())?;
+        }
         opt.save(&dir.join(OPTIMIZER_FILE))?;
         let state = TrainState {
             model_fingerprint: fingerprint(&dir.join(MODEL_FILE))?,
@@ -629,6 +684,9 @@ pub fn train(source: &dyn BatchSource, opts: &TrainOptions) -> anyhow::Result<Tr
         }
         let grads = loss.backward()?;
         opt.step(&grads, lr, opts.weight_decay, opts.grad_clip)?;
+        if let Some(ema) = &mut ema {
+            ema.update(s)?;
+        }
         step = s;
         loss_sum += loss_v;
         loss_count += 1;
@@ -651,13 +709,13 @@ pub fn train(source: &dyn BatchSource, opts: &TrainOptions) -> anyhow::Result<Tr
             log.flush()?;
             loss_sum = 0.0;
             loss_count = 0;
-            bar.set_message(match last_test {
+            progress.message(&match last_test {
                 Some(t) => format!("loss {last_train:.4} test {t:.4}"),
                 None => format!("loss {last_train:.4}"),
             });
         }
-        bar.set_position(step as u64);
-        if step % opts.checkpoint_every == 0 || is_last {
+        let go_on = progress.advance(step, opts.steps);
+        if step % opts.checkpoint_every == 0 || is_last || !go_on {
             let state = TrainState {
                 step,
                 seed: opts.seed,
@@ -670,10 +728,12 @@ pub fn train(source: &dyn BatchSource, opts: &TrainOptions) -> anyhow::Result<Tr
                 model_fingerprint: String::new(),
                 optimizer_fingerprint: String::new(),
             };
-            checkpoint(&model, &opt, state)?;
+            checkpoint(&model, &opt, ema.as_ref(), state)?;
+        }
+        if !go_on {
+            break;
         }
     }
-    bar.finish_and_clear();
     // A resumed run that was already complete still reports its last numbers.
     Ok(TrainSummary {
         steps: step,
@@ -858,8 +918,8 @@ pub fn measure_speed(cfg: &ModelConfig, reps: usize) -> anyhow::Result<SpeedRepo
     let b = 64;
     let batch = Batch {
         batch: b,
-        x0: crate::diffusion::randn_vec(&mut rng, b * f * d),
-        cond: crate::diffusion::randn_vec(&mut rng, b * f * d),
+        x0: crate::model::diffusion::randn_vec(&mut rng, b * f * d),
+        cond: crate::model::diffusion::randn_vec(&mut rng, b * f * d),
         mask: vec![1.0; b * f],
     };
     let mut opt = AdamW::new(&varmap)?;

@@ -6,10 +6,10 @@
 use anyhow::Result;
 use candle_core::{Device, Tensor, Var};
 
-use crate::features::{Normalizer, FEATURE_DIM};
+use crate::motion::features::{Normalizer, FEATURE_DIM};
 use crate::model::Denoiser;
-use crate::refine::{carry_weight, joint_dims, mask_tensor, tolerance_row, MethodParams, WindowProblem};
-use crate::skeleton::NUM_JOINTS;
+use crate::model::window::{carry_weight, joint_dims, mask_tensor, tolerance_row, MethodParams, WindowProblem};
+use crate::motion::skeleton::NUM_JOINTS;
 
 /// Per-frame, per-feature masks and targets derived from a window's keys (normalised space).
 pub struct KeyMasks {

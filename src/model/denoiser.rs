@@ -1,6 +1,9 @@
 //! The denoiser network: a small pre-LN transformer over the frames of one window that
 //! predicts the clean motion x0 from a noised window x_t, the diffusion timestep and an
-//! optional condition (MDM style x0-prediction).
+//! optional condition. What the network itself outputs is [`Prediction`]: x0 directly (MDM
+//! style, the first shipped model) or v of the residual over the condition, from which x0 is
+//! recovered so that x̂0 -> x_t as the noise goes to zero (the detail of an almost clean input
+//! survives; an x0 network regresses it to the mean).
 //!
 //! One network serves as both the conditioned model R and the unconditioned model U:
 //! where `cond_keep` is 0 the condition is replaced by a learned "null condition" tensor,
@@ -23,7 +26,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
-use crate::diffusion::ScheduleConfig;
+use crate::model::diffusion::ScheduleConfig;
 
 /// File names inside a model directory.
 pub const MODEL_FILE: &str = "model.safetensors";
@@ -51,6 +54,19 @@ impl Activation {
     }
 }
 
+/// What the network's output means; [`Denoiser::forward`] always returns x̂0.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Prediction {
+    /// The output is x̂0 (models saved before this field existed).
+    #[default]
+    X0,
+    /// The output is v (Salimans & Ho 2022) of the residual y = x0 − B over the base B (the
+    /// condition X for R, zero — the mean pose — for U). The network sees
+    /// y_t = x_t − √ᾱ·B, and x̂0 = B + √ᾱ·y_t − √(1−ᾱ)·v̂.
+    VResidual,
+}
+
 /// Shape of the denoiser. Serialised into `config.json` beside the weights.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct ModelConfig {
@@ -64,10 +80,13 @@ pub struct ModelConfig {
     /// Hidden width of the feed-forward blocks.
     pub d_ff: usize,
     pub activation: Activation,
+    #[serde(default)]
+    pub prediction: Prediction,
 }
 
 impl ModelConfig {
-    /// The shipped CPU model: d=128, 4 layers, 4 heads, ff 256 (about 0.6M parameters).
+    /// The shipped CPU model: d=128, 4 layers, 4 heads, ff 256 (about 0.6M parameters),
+    /// v of the residual over the condition.
     pub fn default_cpu(feature_dim: usize, window_len: usize) -> Self {
         ModelConfig {
             feature_dim,
@@ -77,6 +96,7 @@ impl ModelConfig {
             heads: 4,
             d_ff: 256,
             activation: Activation::Relu,
+            prediction: Prediction::VResidual,
         }
     }
 
@@ -90,6 +110,7 @@ impl ModelConfig {
             heads: 2,
             d_ff: 64,
             activation: Activation::Relu,
+            prediction: Prediction::VResidual,
         }
     }
 
@@ -268,15 +289,17 @@ pub struct Denoiser {
     final_norm: Norm,
     output: Linear,
     params: Vec<(String, Tensor)>,
-    /// Normalisation and schedule settings saved beside the weights.
+    /// Normalisation and schedule settings saved beside the weights (set with [`Denoiser::set_meta`]).
     pub meta: ModelMeta,
+    /// √ᾱ_t and √(1−ᾱ_t) of `meta.schedule`, for [`Prediction::VResidual`].
+    signal: Vec<f64>,
+    noise: Vec<f64>,
 }
 
 impl Denoiser {
     /// Builds the network from `vb` (a `VarMap` for training, safetensors for inference).
     pub fn new(vb: VarBuilder, cfg: &ModelConfig) -> anyhow::Result<Self> {
         cfg.validate()?;
-        tune_matmul_threading();
         let mut rec = ParamRecorder {
             vb,
             params: Vec::new(),
@@ -312,7 +335,23 @@ impl Denoiser {
             output,
             params: rec.params,
             meta: ModelMeta::default(),
-        })
+            signal: Vec::new(),
+            noise: Vec::new(),
+        }
+        .with_meta(ModelMeta::default()))
+    }
+
+    /// Sets normalisation and schedule (and the schedule coefficients the output needs).
+    pub fn set_meta(&mut self, meta: ModelMeta) {
+        let sched = crate::model::diffusion::Schedule::from_config(&meta.schedule);
+        self.signal = sched.sqrt_alphas_cumprod;
+        self.noise = sched.sqrt_one_minus_alphas_cumprod;
+        self.meta = meta;
+    }
+
+    fn with_meta(mut self, meta: ModelMeta) -> Self {
+        self.set_meta(meta);
+        self
     }
 
     /// A freshly initialised, trainable model whose weights are a pure function of `seed`
@@ -335,7 +374,7 @@ impl Denoiser {
                 Some(sinusoid_table(dims[0], dims[1]))
             } else if name == "null_cond" {
                 Some(
-                    crate::diffusion::randn_vec(&mut rng, n)
+                    crate::model::diffusion::randn_vec(&mut rng, n)
                         .iter()
                         .map(|v| v * 0.02)
                         .collect(),
@@ -403,17 +442,40 @@ impl Denoiser {
             );
         }
         let null = self.null_cond.narrow(0, 0, f)?.unsqueeze(0)?;
+        // The residual base B: the condition where it is kept, zero (the mean pose) elsewhere.
+        let mut base = None;
         let cond = match cond {
             None => null.broadcast_as((b, f, fd))?,
             Some(c) => {
                 // keep*cond + (1-keep)*null, per sample.
                 let keep = cond_keep.to_dtype(DType::F32)?.reshape((b, 1, 1))?;
                 let drop = (1.0 - &keep)?;
-                (c.broadcast_mul(&keep)? + null.broadcast_mul(&drop)?)?
+                let kept = c.broadcast_mul(&keep)?;
+                let mixed = (&kept + null.broadcast_mul(&drop)?)?;
+                base = Some(kept);
+                mixed
             }
         };
-        let inp = Tensor::cat(&[x_t, &cond], 2)?;
-        let temb = self.time_embedding(t, b)?; // [B,1,d]
+        let ts = t.to_dtype(DType::F32)?.flatten_all()?.to_vec1::<f32>()?;
+        if ts.len() != b {
+            candle_core::bail!("t has {} entries for a batch of {b}", ts.len());
+        }
+        let (signal, noise) = match self.cfg.prediction {
+            Prediction::X0 => (None, None),
+            Prediction::VResidual => {
+                let at = |table: &[f64]| -> candle_core::Result<Tensor> {
+                    let v: Vec<f32> = ts.iter().map(|&tv| table[(tv.round().max(0.0) as usize).min(table.len() - 1)] as f32).collect();
+                    Tensor::from_vec(v, (b, 1, 1), &Device::Cpu)
+                };
+                (Some(at(&self.signal)?), Some(at(&self.noise)?))
+            }
+        };
+        let y_t = match (&signal, &base) {
+            (Some(sig), Some(base)) => (x_t - base.broadcast_mul(sig)?)?,
+            _ => x_t.clone(),
+        };
+        let inp = Tensor::cat(&[&y_t, &cond], 2)?;
+        let temb = self.time_embedding(&ts)?; // [B,1,d]
         let pos = self.pos.narrow(0, 0, f)?.unsqueeze(0)?;
         // Timestep is added to every token rather than given as an extra token: same
         // effect for this size, and avoids a concat/narrow pair and a 61st attention row.
@@ -429,19 +491,26 @@ impl Denoiser {
         for layer in &self.layers {
             h = layer.forward(&h, key_bias.as_ref())?;
         }
-        self.output.forward(&self.final_norm.forward(&h)?)
+        let out = self.output.forward(&self.final_norm.forward(&h)?)?;
+        match (signal, noise) {
+            (Some(sig), Some(noise)) => {
+                let y0 = (y_t.broadcast_mul(&sig)? - out.broadcast_mul(&noise)?)?;
+                match base {
+                    Some(base) => base + y0,
+                    None => Ok(y0),
+                }
+            }
+            _ => Ok(out),
+        }
     }
 
-    /// Sinusoidal embedding of the timestep, then a 2-layer MLP: [B] -> [B,1,d].
-    fn time_embedding(&self, t: &Tensor, b: usize) -> candle_core::Result<Tensor> {
+    /// Sinusoidal embedding of the timesteps, then a 2-layer MLP: [B] -> [B,1,d].
+    fn time_embedding(&self, ts: &[f32]) -> candle_core::Result<Tensor> {
         let d = self.cfg.d_model;
-        let ts = t.to_dtype(DType::F32)?.flatten_all()?.to_vec1::<f32>()?;
-        if ts.len() != b {
-            candle_core::bail!("t has {} entries for a batch of {b}", ts.len());
-        }
+        let b = ts.len();
         let half = d / 2;
         let mut emb = Vec::with_capacity(b * d);
-        for &tv in &ts {
+        for &tv in ts {
             for i in 0..half {
                 let freq = (-(10000f32.ln()) * i as f32 / half as f32).exp();
                 emb.push((tv * freq).sin());
@@ -458,8 +527,13 @@ impl Denoiser {
 
     /// Writes `dir/model.safetensors` and `dir/config.json` (each atomically).
     pub fn save(&self, dir: &Path) -> anyhow::Result<()> {
+        self.save_weights(dir, &self.params)
+    }
+
+    /// As [`Denoiser::save`] with other values for this network's parameters (an EMA of them).
+    pub fn save_weights(&self, dir: &Path, params: &[(String, Tensor)]) -> anyhow::Result<()> {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-        let map: HashMap<String, Tensor> = self.params.iter().cloned().collect();
+        let map: HashMap<String, Tensor> = params.iter().cloned().collect();
         crate::atomic::write_with(&dir.join(MODEL_FILE), |tmp| {
             candle_core::safetensors::save(&map, tmp)?;
             Ok(())
@@ -482,14 +556,23 @@ impl Denoiser {
         let saved = read_saved_config(dir)?;
         let path = dir.join(MODEL_FILE);
         let data = std::fs::read(&path).with_context(|| format!("reading {}", path.display()))?;
-        let vb = VarBuilder::from_buffered_safetensors(data, DType::F32, &Device::Cpu)?;
-        let mut model = Denoiser::new(vb, &saved.model)
-            .with_context(|| format!("loading {}", path.display()))?;
-        model.meta = ModelMeta {
+        Self::from_saved(saved, data).with_context(|| format!("loading {}", path.display()))
+    }
+
+    /// A model from the text of its `config.json` and the bytes of its `model.safetensors`.
+    pub fn from_bytes(config_json: &str, weights: Vec<u8>) -> anyhow::Result<Self> {
+        let saved: SavedModelConfig = serde_json::from_str(config_json).context("parsing config.json")?;
+        Self::from_saved(saved, weights)
+    }
+
+    fn from_saved(saved: SavedModelConfig, weights: Vec<u8>) -> anyhow::Result<Self> {
+        let vb = VarBuilder::from_buffered_safetensors(weights, DType::F32, &Device::Cpu)?;
+        let mut model = Denoiser::new(vb, &saved.model)?;
+        model.set_meta(ModelMeta {
             norm_mean: saved.norm_mean,
             norm_std: saved.norm_std,
             schedule: saved.schedule,
-        };
+        });
         Ok(model)
     }
 }
@@ -505,7 +588,7 @@ impl Denoiser {
 pub const MATMUL_THREADING_THRESHOLD: usize = 16 << 20;
 
 /// Applies [`MATMUL_THREADING_THRESHOLD`] (process-wide, idempotent, results unchanged:
-/// gemm splits output blocks, never the reduction). Called by [`Denoiser::new`].
+/// gemm splits output blocks, never the reduction). Called once by `main`.
 pub fn tune_matmul_threading() {
     gemm::set_threading_threshold(MATMUL_THREADING_THRESHOLD);
 }

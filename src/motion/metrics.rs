@@ -13,9 +13,9 @@
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-use crate::kinematics::{Mat3, Vec3};
-use crate::retarget::CanonicalMotion;
-use crate::skeleton::{index_of, CANONICAL, NUM_JOINTS};
+use crate::motion::kinematics::{Mat3, Vec3};
+use crate::motion::retarget::CanonicalMotion;
+use crate::motion::skeleton::{index_of, CANONICAL, NUM_JOINTS};
 
 /// Height (metres above the estimated floor) below which a foot point counts as touching.
 pub const CONTACT_HEIGHT_M: f64 = 0.05;
@@ -169,7 +169,7 @@ pub fn mean_joint_speed(m: &CanonicalMotion) -> f64 {
     let mut sum = 0.0;
     for f in 0..p.len() - 1 {
         for j in 0..NUM_JOINTS {
-            sum += crate::kinematics::norm(crate::kinematics::sub(p[f + 1][j], p[f][j]));
+            sum += crate::motion::kinematics::norm(crate::motion::kinematics::sub(p[f + 1][j], p[f][j]));
         }
     }
     sum * m.fps / ((p.len() - 1) * NUM_JOINTS) as f64
@@ -216,7 +216,7 @@ pub struct KeyPose {
 /// Root-relative joint positions (joint minus hip, world orientation), metres.
 fn root_relative(p: &[Vec3; NUM_JOINTS]) -> [Vec3; NUM_JOINTS] {
     let hip = p[0];
-    p.map(|q| to_m(crate::kinematics::sub(q, hip)))
+    p.map(|q| to_m(crate::motion::kinematics::sub(q, hip)))
 }
 
 /// Key-pose error, metres: L2 distance between the key's root-relative joint positions (joint
@@ -231,7 +231,7 @@ pub fn key_error(m: &CanonicalMotion, keys: &[KeyPose]) -> (f64, f64) {
         let want = root_relative(&pose.world(0).1);
         let got = root_relative(&m.world(key.frame).1);
         for j in 0..NUM_JOINTS {
-            let d = crate::kinematics::norm(crate::kinematics::sub(want[j], got[j]));
+            let d = crate::motion::kinematics::norm(crate::motion::kinematics::sub(want[j], got[j]));
             all_sum += d;
             all_n += 1;
             if key.posed[j] {
@@ -375,7 +375,7 @@ pub fn trace_sqrt_product(ca: &Matrix, cb: &Matrix) -> f64 {
 }
 
 /// Fréchet distance between Gaussians fitted to two sets of feature vectors (FID when the
-/// features come from [`crate::encoder`]): `||μa - μb||² + Tr(Ca + Cb - 2 (Ca Cb)^{1/2})`, in
+/// features come from the FID encoder in `eval::encoder`): `||μa - μb||² + Tr(Ca + Cb - 2 (Ca Cb)^{1/2})`, in
 /// squared feature units, with unbiased covariances. Clamped at 0 against round-off.
 pub fn frechet_distance(a: &[Vec<f64>], b: &[Vec<f64>]) -> f64 {
     let (ma, ca) = mean_cov(a);

@@ -8,8 +8,8 @@
 //! (±5 frames) away from where it was taken. The keys, linearly interpolated, are X.
 //!
 //! Metrics per generated window (at the model rate): foot skate and jitter
-//! ([`crate::metrics`]), key error against the blocking keys at their authored frames (posed
-//! joints as `ke`, all 19 as `ke_all`), and FID in the [`crate::encoder`] embedding against the
+//! ([`crate::motion::metrics`]), key error against the blocking keys at their authored frames (posed
+//! joints as `ke`, all 19 as `ke_all`), and FID in the [`crate::eval::encoder`] embedding against the
 //! real windows the blocking came from, with a 95% bootstrap interval. The reference row gives
 //! the real windows' own foot skate and jitter and the real-vs-real FID floor (the same windows
 //! against as many training-split windows).
@@ -28,14 +28,15 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
-use crate::dataset::{self, Manifest, MocapDataset, KEY_SHIFT_FRAMES, MODEL_FPS, WINDOW};
-use crate::detail::{self, DetailOptions, Prior, Shot};
-use crate::encoder::MotionEncoder;
-use crate::features::{self, FEATURE_DIM};
-use crate::metrics::{self, KeyPose};
-use crate::refine::{self, MethodParams, ModelKey, SamplerConfig, SamplerKind, WindowProblem};
-use crate::retarget::{BindPose, RigMapping, RigOverrides};
-use crate::skeleton::{self, CANONICAL, IMPORTANT_JOINTS, NUM_JOINTS};
+use crate::train::dataset::{self, Manifest, MocapDataset, KEY_SHIFT_FRAMES, MODEL_FPS, WINDOW};
+use crate::detail::{self, DetailOptions, Shot};
+use crate::model::Prior;
+use crate::eval::encoder::MotionEncoder;
+use crate::motion::features::{self, FEATURE_DIM};
+use crate::motion::metrics::{self, KeyPose};
+use crate::model::refine::{self, MethodParams, ModelKey, SamplerConfig, SamplerKind, WindowProblem};
+use crate::motion::retarget::{BindPose, RigMapping, RigOverrides};
+use crate::motion::skeleton::{self, CANONICAL, IMPORTANT_JOINTS, NUM_JOINTS};
 
 /// Fewest and most keys per synthetic blocking.
 pub const MIN_KEYS: usize = 2;
@@ -209,7 +210,7 @@ pub fn write_case(case: &Case, dir: &Path, name: &str, tolerance: f32, seed: Opt
         let posed: Vec<String> = (0..NUM_JOINTS).filter(|&j| k.posed[j]).map(|j| format!("\"{}\"", CANONICAL[j].name)).collect();
         toml.push_str(&format!("\n[[key]]\nframe = {}  # taken from frame {} ({:+})\nposed = [{}]\n", k.frame, k.source, k.shift(), posed.join(", ")));
     }
-    crate::atomic::write(&crate::sidecar::Sidecar::path_for(&bvh_path), toml.as_bytes())?;
+    crate::atomic::write(&crate::detail::sidecar::Sidecar::path_for(&bvh_path), toml.as_bytes())?;
     Ok(bvh_path)
 }
 
@@ -288,8 +289,8 @@ fn relativize(w: &mut [f32]) {
 pub fn real_clips(data: Option<&Path>, cache: &Path, n: usize, seed: u64) -> Result<Vec<Vec<f32>>> {
     let clips = match data {
         None => {
-            let dir = crate::dataset::default_mocap_dir();
-            let ds = MocapDataset::load(&dir, cache, false).with_context(|| format!("loading {}", dir.display()))?;
+            let dir = crate::train::dataset::default_mocap_dir();
+            let ds = MocapDataset::load(&dir, cache).with_context(|| format!("loading {}", dir.display()))?;
             split_windows(&ds, true, n, seed)
         }
         Some(dir) => pick(&folder_windows(dir)?, n, seed),
@@ -409,7 +410,7 @@ fn sample_clip(prior: &Prior, case: &Case, cfg: &EvalConfig, seed: u64) -> Resul
     let problem = case.problem(cfg.c);
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let started = Instant::now();
-    let sampled = refine::sample_window(&prior.model, &prior.schedule, &prior.normalizer, &problem, cfg.method, &cfg.sampler, &mut rng)?;
+    let sampled = refine::sample_window(prior, &problem, cfg.method, &cfg.sampler, &mut rng, &mut || true)?;
     let seconds = started.elapsed().as_secs_f64();
     let motion = features::from_features(&sampled.features, MODEL_FPS, [0.0, 0.0]);
     let (ke, ke_all) = metrics::key_error(&motion, &case.key_poses());
@@ -623,8 +624,8 @@ pub fn run_bench(opts: &BenchOptions) -> Result<BenchReport> {
     let prior = Prior::load(&opts.model_dir)?;
     let encoder = MotionEncoder::load(&opts.encoder_dir)
         .with_context(|| format!("loading the FID encoder from {} (train it first)", opts.encoder_dir.display()))?;
-    let mocap = crate::dataset::default_mocap_dir();
-    let loaded = MocapDataset::load(&mocap, &opts.cache, false).with_context(|| format!("loading {} (training windows for the FID floor)", mocap.display()));
+    let mocap = crate::train::dataset::default_mocap_dir();
+    let loaded = MocapDataset::load(&mocap, &opts.cache).with_context(|| format!("loading {} (training windows for the FID floor)", mocap.display()));
     let (clips, ds) = match &opts.data {
         None => {
             let ds = loaded?;
@@ -711,7 +712,7 @@ pub fn run_bench_with(opts: &BenchOptions, prior: &Prior, encoder: &MotionEncode
         clips: clips.len(),
         seed: opts.seed,
         sampler: SamplerInfo::of(&opts.sampler, prior),
-        model: prior.dir.display().to_string(),
+        model: prior.source.clone(),
         encoder: opts.encoder_dir.display().to_string(),
         data: match &opts.data {
             Some(d) => d.display().to_string(),
@@ -976,7 +977,7 @@ pub fn run_ablations_with(opts: &BenchOptions, prior: &Prior, encoder: &MotionEn
     let report = AblationReport {
         clips: clips.len(),
         seed: opts.seed,
-        model: prior.dir.display().to_string(),
+        model: prior.source.clone(),
         encoder: opts.encoder_dir.display().to_string(),
         data: match &opts.data {
             Some(d) => d.display().to_string(),
@@ -1168,7 +1169,7 @@ pub fn speed_bench(prior: &Prior, shot_path: &Path, reps: usize) -> Result<Speed
         for i in 0..n + warmup as usize {
             let opts = DetailOptions { method: MethodParams::Refine { running: false }, sampler, tolerance: None, seed: i as u64 };
             let t = Instant::now();
-            detail::detail(prior, &shot, &opts)?;
+            detail::detail(prior, &shot, &opts, &mut crate::model::progress::Silent)?;
             if !(warmup && i == 0) {
                 out.push(t.elapsed().as_secs_f64());
             }
@@ -1183,7 +1184,7 @@ pub fn speed_bench(prior: &Prior, shot_path: &Path, reps: usize) -> Result<Speed
     let fps = shot.bvh.fps();
     let seconds = frames as f64 / fps;
     let mut md = String::new();
-    md.push_str(&format!("Detailing {} ({frames} frames at {fps:.1} fps, {seconds:.2} s; {} keys; model {})\n\n", shot_path.display(), shot.blocking.keys.len(), prior.dir.display()));
+    md.push_str(&format!("Detailing {} ({frames} frames at {fps:.1} fps, {seconds:.2} s; {} keys; model {})\n\n", shot_path.display(), shot.blocking.keys.len(), prior.source));
     md.push_str("| Sampler | reps | median s | min s | max s |\n|---|---|---|---|---|\n");
     for s in [&fast_stats, &paper_stats] {
         md.push_str(&format!("| {} | {} | {:.3} | {:.3} | {:.3} |\n", s.sampler.describe(), s.reps, s.median_s, s.min_s, s.max_s));
@@ -1206,4 +1207,35 @@ pub fn matmul_gflops(n: usize, reps: usize) -> Result<f64> {
         .collect();
     times.sort_by(|x, y| x.total_cmp(y));
     Ok(2.0 * (n as f64).powi(3) / times[times.len() / 2] / 1e9)
+}
+
+/// The speed benchmark as markdown: the model's forward and training step against this
+/// machine's matmul throughput, and detailing a 3 s synthetic blocking from held-out mocap.
+pub fn speed_markdown(model_dir: &Path, cache: &Path, data: Option<&Path>) -> Result<String> {
+    let prior = Prior::load(model_dir)?;
+    let cfg = prior.model.config().clone();
+    let single = crate::train::measure_speed(&cfg, 50)?;
+    let peak1 = matmul_gflops(512, 9)?;
+    let clip = real_clips(data, cache, 1, 0)?;
+    let case = make_cases(&clip, 0).remove(0);
+    let dir = std::env::temp_dir().join(format!("unblock-speed-{}", std::process::id()));
+    let shot = write_case(&case, &dir, "speed_case", 0.85, Some(0))?;
+    let report = speed_bench(&prior, &shot, 15)?;
+    let _ = std::fs::remove_dir_all(&dir);
+    let mut md = String::new();
+    md.push_str("## Model\n\n| | value |\n|---|---|\n");
+    md.push_str(&format!("| parameters | {} |\n| matmul FLOPs per batch-1 forward | {:.1} M |\n", single.params, single.flops_per_forward as f64 / 1e6));
+    md.push_str(&format!(
+        "| batch-1 forward (median) | {:.2} ms = {:.1} GFLOP/s |\n| batch-64 training step (median) | {:.0} ms = {:.1} GFLOP/s |\n",
+        single.forward_ms_median, single.gflops_forward, single.train_step_ms_median, single.gflops_train
+    ));
+    md.push_str(&format!("| 512x512x512 f32 matmul, this machine | {peak1:.1} GFLOP/s |\n"));
+    md.push_str(&format!(
+        "| forward / matmul peak | {:.0}% |\n| training step / matmul peak | {:.0}% |\n\n",
+        100.0 * single.gflops_forward / peak1,
+        100.0 * single.gflops_train / peak1
+    ));
+    md.push_str(&format!("(threads: RAYON_NUM_THREADS={})\n\n## Detailing a 3 s blocking\n\n", std::env::var("RAYON_NUM_THREADS").unwrap_or_default()));
+    md.push_str(&report.markdown);
+    Ok(md)
 }

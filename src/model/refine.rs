@@ -14,77 +14,17 @@ use anyhow::Result;
 use candle_core::{Device, Tensor};
 use rand_chacha::ChaCha8Rng;
 
-use crate::baselines;
-use crate::diffusion::{self, Schedule};
-use crate::features::{self, Normalizer, FEATURE_DIM};
-use crate::kinematics::{mat_to_6d, sixd_to_mat};
-use crate::model::Denoiser;
-use crate::skeleton::NUM_JOINTS;
+use crate::model::baselines;
+pub use crate::model::window::{carry_weight, joint_dims, tolerance_row, MethodParams, ModelKey, WindowProblem};
+use crate::model::diffusion;
+use crate::motion::features::{self, Normalizer, FEATURE_DIM};
+use crate::motion::kinematics::{mat_to_6d, sixd_to_mat};
+use crate::model::{Cancelled, Denoiser, Prior};
+use crate::motion::skeleton::NUM_JOINTS;
 
-/// A blocking key in window space, at the model rate.
-#[derive(Clone, Debug)]
-pub struct ModelKey {
-    /// Authored frame in the window (may lie outside it for keys that only steer the condition).
-    pub frame: i64,
-    /// The key pose as a raw (unnormalised) feature row, root relative to the window origin.
-    pub pose: Vec<f32>,
-    /// Tolerance C per canonical joint; the root translation uses the hip's.
-    pub tolerance: [f32; NUM_JOINTS],
-    pub posed: [bool; NUM_JOINTS],
-}
+pub use crate::model::method::SamplerKind;
 
-/// One window to sample.
-#[derive(Clone, Debug)]
-pub struct WindowProblem {
-    /// Real frames (the rest, up to the model window, is padding).
-    pub valid: usize,
-    pub keys: Vec<ModelKey>,
-    /// Frames fixed by the previous window of a long shot: (frame, raw row).
-    pub carried: Vec<(usize, Vec<f32>)>,
-}
-
-/// How the keys steer sampling.
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub enum MethodParams {
-    /// Constraint refinement; `running` blends into the current X instead of the authored key.
-    Refine { running: bool },
-    /// R alone on the blocking as authored (c = 1).
-    NoTolerance,
-    /// x̂₀ = M ⊙ Ŷᴿ + (1 − M) ⊙ Ŷᵁ with M = C on key frames, 0 elsewhere.
-    Blend,
-    /// As `Blend`, M falling linearly from C at each key to 0 at ±`width_frames`.
-    SoftMask { width_frames: f32 },
-    /// U with reconstruction guidance of weight `w` towards the keys' posed joints.
-    Guidance { w: f32 },
-    /// R with the keys' posed joints imposed at their authored frames (CondMDI-style imputation).
-    Inbetween,
-    /// U alone, no keys: samples of the motion prior.
-    Prior,
-}
-
-impl MethodParams {
-    pub fn name(&self) -> &'static str {
-        match self {
-            MethodParams::Refine { .. } => "refine",
-            MethodParams::NoTolerance => "no-tolerance",
-            MethodParams::Blend => "blend",
-            MethodParams::SoftMask { .. } => "softmask",
-            MethodParams::Guidance { .. } => "guidance",
-            MethodParams::Inbetween => "inbetween",
-            MethodParams::Prior => "prior",
-        }
-    }
-}
-
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum SamplerKind {
-    /// Deterministic DDIM over a strided subset of the 1000 timesteps.
-    Ddim,
-    /// The paper's ancestral DDPM over all 1000 timesteps.
-    Ddpm,
-}
-
-#[derive(Clone, Copy, Debug)]
 pub struct SamplerConfig {
     pub kind: SamplerKind,
     /// Denoising steps (DDPM always uses every timestep).
@@ -104,6 +44,20 @@ impl SamplerConfig {
     pub fn paper() -> SamplerConfig {
         SamplerConfig { kind: SamplerKind::Ddpm, steps: 1000, refine_every: 100, ground_fix: true }
     }
+    /// The defaults of a sampler family.
+    pub fn of_kind(kind: SamplerKind) -> SamplerConfig {
+        match kind {
+            SamplerKind::Ddim => SamplerConfig::fast(),
+            SamplerKind::Ddpm => SamplerConfig::paper(),
+        }
+    }
+    /// Denoising steps one window takes (DDPM runs the whole schedule of `timesteps`).
+    pub fn steps_per_window(&self, timesteps: usize) -> usize {
+        match self.kind {
+            SamplerKind::Ddim => self.steps,
+            SamplerKind::Ddpm => timesteps,
+        }
+    }
 }
 
 /// Result of sampling one window.
@@ -119,26 +73,6 @@ const TIE_BREAK: f32 = 1e-4;
 
 /// U's search range around a key's authored frame: ±0.5 s at 20 fps (the paper's ±10 frames).
 pub const SEARCH_FRAMES: i64 = 10;
-
-/// Feature indices that carry a joint: its 6D rotation, plus the root translation for the hip.
-pub fn joint_dims(j: usize) -> std::ops::Range<usize> {
-    if j == 0 {
-        0..features::rot_offset(1)
-    } else {
-        features::rot_offset(j)..features::rot_offset(j) + 6
-    }
-}
-
-/// Per-feature tolerance of a key (each joint's C spread over its dims).
-pub fn tolerance_row(key: &ModelKey) -> Vec<f32> {
-    let mut row = vec![0.0; FEATURE_DIM];
-    for j in 0..NUM_JOINTS {
-        for d in joint_dims(j) {
-            row[d] = key.tolerance[j];
-        }
-    }
-    row
-}
 
 /// Squared distance between a key and a frame on the key's posed joints (raw features).
 pub fn key_distance(key: &ModelKey, row: &[f32]) -> f32 {
@@ -165,6 +99,59 @@ pub fn best_match(key: &ModelKey, rows: &[f32], valid: usize, search: i64) -> us
         }
     }
     best
+}
+
+/// Where each key landed: for keys in authored order, the frames within ±`search` of each one
+/// that best match them jointly under the constraint that the order is kept (strictly
+/// increasing frames: two keys never land on one frame, a later key never before an earlier
+/// one). Dynamic programming over each key's window, minimising the summed match distance.
+pub fn retime(keys: &[ModelKey], rows: &[f32], valid: usize, search: i64) -> Vec<usize> {
+    let last = valid as i64 - 1;
+    let windows: Vec<(i64, i64)> = keys.iter().map(|k| ((k.frame - search).max(0), (k.frame + search).min(last).max(0))).collect();
+    let cost = |i: usize, f: i64| {
+        let k = &keys[i];
+        key_distance(k, &rows[f as usize * FEATURE_DIM..(f as usize + 1) * FEATURE_DIM]) + TIE_BREAK * (f - k.frame).abs() as f32
+    };
+    // best[i][f - lo_i] = (total cost, previous frame) of keys 0..=i with key i at f.
+    let mut best: Vec<Vec<(f32, i64)>> = Vec::with_capacity(keys.len());
+    for i in 0..keys.len() {
+        let (lo, hi) = windows[i];
+        let row: Vec<(f32, i64)> = (lo..=hi)
+            .map(|f| {
+                let here = cost(i, f);
+                if i == 0 {
+                    return (here, -1);
+                }
+                let (plo, _) = windows[i - 1];
+                best[i - 1]
+                    .iter()
+                    .enumerate()
+                    .filter(|(j, _)| plo + (*j as i64) < f)
+                    .map(|(j, (c, _))| (c + here, plo + j as i64))
+                    .min_by(|a, b| a.0.total_cmp(&b.0))
+                    .unwrap_or((f32::INFINITY, -1))
+            })
+            .collect();
+        best.push(row);
+    }
+    let mut out = vec![0usize; keys.len()];
+    let Some(lastrow) = best.last() else { return out };
+    let (lo, _) = windows[keys.len() - 1];
+    let (mut j, _) = lastrow.iter().enumerate().min_by(|a, b| a.1 .0.total_cmp(&b.1 .0)).unwrap();
+    let mut f = lo + j as i64;
+    for i in (0..keys.len()).rev() {
+        if !best[i][j].0.is_finite() {
+            // No ordered assignment inside the windows (keys closer together than frames): authored frames.
+            return keys.iter().map(|k| k.frame.clamp(0, last) as usize).collect();
+        }
+        out[i] = f as usize;
+        let prev = best[i][j].1;
+        if i > 0 {
+            j = (prev - windows[i - 1].0) as usize;
+            f = prev;
+        }
+    }
+    out
 }
 
 /// Re-orthonormalises every 6D rotation of a raw feature row.
@@ -237,15 +224,17 @@ fn raw(norm: &Normalizer, t: &Tensor) -> Result<Vec<f32>> {
 }
 
 /// Samples one window. `frames` is the model window (padding beyond `problem.valid`).
+/// `on_step` runs before every denoising step; returning `false` stops sampling with
+/// [`Cancelled`].
 pub fn sample_window(
-    model: &Denoiser,
-    sched: &Schedule,
-    norm: &Normalizer,
+    prior: &Prior,
     problem: &WindowProblem,
     method: MethodParams,
     sampler: &SamplerConfig,
     rng: &mut ChaCha8Rng,
+    on_step: &mut dyn FnMut() -> bool,
 ) -> Result<SampledWindow> {
+    let (model, sched, norm) = (&prior.model, &prior.schedule, &prior.normalizer);
     let frames = model.config().window_len;
     let mut refined: Vec<Vec<f32>> = problem.keys.iter().map(|k| k.pose.clone()).collect();
     let keyed = |refined: &[Vec<f32>]| -> Vec<(i64, Vec<f32>)> {
@@ -263,6 +252,9 @@ pub fn sample_window(
     };
 
     let mut denoise = |x_t: &Tensor, step: usize, t: usize| -> Result<Tensor> {
+        if !on_step() {
+            return Err(Cancelled.into());
+        }
         let tt = Tensor::new(&[t as f32], &Device::Cpu)?;
         let x0 = match method {
             MethodParams::Refine { running } => {
@@ -314,12 +306,6 @@ fn forward_r_and_u(model: &Denoiser, x_t: &Tensor, x_cond: &Tensor, t: usize, ke
     Ok((out.narrow(0, 0, 1)?, out.narrow(0, 1, 1)?))
 }
 
-/// Weight of the previous window on the i-th of `n` carried frames: a cosine ramp from 1 to 0,
-/// so the new window takes over smoothly instead of at a hard seam.
-pub fn carry_weight(i: usize, n: usize) -> f32 {
-    0.5 * (1.0 + (std::f32::consts::PI * i as f32 / n.max(1) as f32).cos())
-}
-
 /// Root planar dims are relative to the window origin; used by callers shifting windows.
 pub fn shift_root(rows: &mut [f32], dx: f32, dz: f32) {
     for row in rows.chunks_mut(FEATURE_DIM) {
@@ -328,7 +314,3 @@ pub fn shift_root(rows: &mut [f32], dx: f32, dz: f32) {
     }
 }
 
-/// A [1, frames, FEATURE_DIM] tensor (masks and their target values).
-pub(crate) fn mask_tensor(values: Vec<f32>, frames: usize) -> Result<Tensor> {
-    Ok(Tensor::from_vec(values, (1, frames, FEATURE_DIM), &Device::Cpu)?)
-}

@@ -1,0 +1,12 @@
+//! Detailing one shot: the sidecar, key and posed-joint extraction, the options resolution, and
+//! the pipeline from a user's blocking file to a detailed BVH on their own rig plus a report.
+
+pub mod blocking;
+pub mod error;
+pub mod options;
+mod pipeline;
+pub mod sidecar;
+
+pub use error::DetailError;
+pub use options::{DetailOptions, DetailRequest};
+pub use pipeline::*;

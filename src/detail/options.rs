@@ -1,0 +1,98 @@
+//! How to detail a shot: what the user asked for (command-line flags, the daemon's or the
+//! dashboard's overrides) resolved against the shot's sidecar and the defaults, in one place:
+//! flag > sidecar > default. The CLI, the daemon and the dashboard's re-run all call
+//! [`DetailOptions::resolve`].
+
+use serde::{Deserialize, Serialize};
+
+use crate::detail::error::DetailError;
+use crate::detail::sidecar::Sidecar;
+use crate::detail::Shot;
+use crate::model::method::{Method, SamplerKind};
+use crate::model::refine::{MethodParams, SamplerConfig};
+use crate::motion::features::MODEL_FPS;
+
+/// Overrides as typed (every field optional: unset means "the sidecar's, else the default").
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct DetailRequest {
+    pub method: Option<Method>,
+    /// The same tolerance C on every joint of every key.
+    pub tolerance: Option<f32>,
+    pub seed: Option<u64>,
+    pub sampler: Option<SamplerKind>,
+    pub steps: Option<usize>,
+    pub refine_every: Option<usize>,
+    /// The paper's literal running blend instead of the anchored one.
+    pub running: bool,
+    /// Guidance weight w (method guidance).
+    pub guidance_weight: Option<f32>,
+    /// Soft-mask half width in seconds (method softmask).
+    pub softmask_width: Option<f32>,
+    pub no_ground_fix: bool,
+}
+
+/// Resolved settings for one detail run.
+#[derive(Clone, Debug, PartialEq)]
+pub struct DetailOptions {
+    pub method: MethodParams,
+    pub sampler: SamplerConfig,
+    /// A uniform tolerance C on every joint of every key, if one was asked for.
+    pub tolerance: Option<f32>,
+    pub seed: u64,
+}
+
+impl DetailRequest {
+    /// Refuses values the sidecar would refuse too (non-finite, out of range), naming the setting.
+    pub fn validate(&self) -> Result<(), DetailError> {
+        let bad = |setting: &'static str, message: String| Err(DetailError::Options { setting, message });
+        if let Some(c) = self.tolerance {
+            if !(c.is_finite() && (0.0..=1.0).contains(&c)) {
+                return bad("tolerance", format!("must be in [0, 1], got {c}"));
+            }
+        }
+        if let Some(w) = self.guidance_weight {
+            if !(w.is_finite() && w >= 0.0) {
+                return bad("guidance_weight", format!("must be a finite number >= 0, got {w}"));
+            }
+        }
+        if let Some(w) = self.softmask_width {
+            if !(w.is_finite() && w > 0.0 && w <= 10.0) {
+                return bad("softmask_width", format!("must be in (0, 10] seconds, got {w}"));
+            }
+        }
+        for (setting, v) in [("steps", self.steps), ("refine_every", self.refine_every)] {
+            if let Some(n) = v {
+                if !(1..=10_000).contains(&n) {
+                    return bad(setting, format!("must be in 1..=10000, got {n}"));
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
+impl DetailOptions {
+    /// `request` over the shot's sidecar over the defaults.
+    pub fn resolve(shot: &Shot, request: &DetailRequest) -> Result<DetailOptions, DetailError> {
+        request.validate()?;
+        let defaults = Sidecar::default();
+        let side = shot.sidecar.as_ref().unwrap_or(&defaults);
+        let method = request.method.unwrap_or(side.method);
+        let kind = request.sampler.unwrap_or(side.sampler.kind);
+        let mut sampler = SamplerConfig::of_kind(kind);
+        let sidecar_sampler = shot.sidecar.as_ref().map(|s| &s.sampler).filter(|s| s.kind == kind);
+        sampler.steps = request.steps.or(sidecar_sampler.map(|s| s.steps)).unwrap_or(sampler.steps);
+        sampler.refine_every = request.refine_every.or(sidecar_sampler.map(|s| s.refine_every)).unwrap_or(sampler.refine_every);
+        sampler.ground_fix = !request.no_ground_fix;
+        let width_s = request.softmask_width.unwrap_or(side.sampler.softmask_width);
+        let method = match method {
+            Method::Refine => MethodParams::Refine { running: request.running },
+            Method::NoTolerance => MethodParams::NoTolerance,
+            Method::Blend => MethodParams::Blend,
+            Method::SoftMask => MethodParams::SoftMask { width_frames: width_s * MODEL_FPS as f32 },
+            Method::Guidance => MethodParams::Guidance { w: request.guidance_weight.unwrap_or(side.sampler.guidance_weight) },
+            Method::Inbetween => MethodParams::Inbetween,
+        };
+        Ok(DetailOptions { method, sampler, tolerance: request.tolerance, seed: request.seed.or(side.seed).unwrap_or(0) })
+    }
+}

@@ -1,0 +1,6 @@
+//! Training the prior: mocap folders to cached windows, and the training loop with checkpoints.
+
+pub mod dataset;
+mod trainer;
+
+pub use trainer::*;
