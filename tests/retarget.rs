@@ -668,7 +668,9 @@ fn missing_essential_joint_is_named_in_the_error() {
     let msg = format!("{err:#}");
     assert!(msg.contains("shots/no_forearm.bvh"), "{msg}");
     assert!(msg.contains("lForeArm"), "{msg}");
-    assert!(!msg.contains("rForeArm") && !msg.contains("lHand"), "only the missing joint is listed: {msg}");
+    // The refusal lists every match; only the missing joint is listed as missing.
+    let missing = msg.split("missing").nth(1).and_then(|m| m.split(';').next()).unwrap_or("");
+    assert!(missing.contains("lForeArm") && !missing.contains("rForeArm") && !missing.contains("lHand"), "only the missing joint is listed: {msg}");
     assert!(msg.contains("motionbuilder"), "closest convention named: {msg}");
 
     // Two missing joints are both named.

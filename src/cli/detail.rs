@@ -123,6 +123,9 @@ fn detail_one(prior: &Prior, file: &Path, a: &DetailArgs, request: &DetailReques
             println!("  key {:>5} -> {:>5} ({:+} frames), key error {:.3} m", k.authored_frame, k.detailed_frame, k.shift_frames, k.key_error_m);
         }
         println!("  foot skate {:.4}, jitter {:.2} m/s^3, report {}", done.report.metrics.foot_skate, done.report.metrics.jitter, report.display());
+        for w in &done.report.warnings {
+            println!("  warning: {w}");
+        }
     }
     Ok(())
 }

@@ -33,6 +33,8 @@ use crate::motion::skeleton::{self, CANONICAL, NUM_JOINTS};
 
 /// Frames two consecutive windows of a long shot share (1 s at the model rate).
 pub const OVERLAP_FRAMES: usize = 20;
+/// A key whose hips or lowest point move more than this vertically (metres) is warned about.
+pub const PLACEMENT_WARNING_M: f64 = 0.10;
 /// Report schema version.
 pub const REPORT_SCHEMA: u32 = 1;
 
@@ -67,11 +69,14 @@ impl Shot {
     }
 
     fn parse_inner(path: &Path, bvh_bytes: &[u8], sidecar_bytes: Option<&[u8]>) -> Result<Shot> {
-        let bvh = Bvh::parse(bvh_bytes, path)?;
+        let mut bvh = Bvh::parse(bvh_bytes, path)?;
         let sidecar = match sidecar_bytes {
             Some(b) => Some(Sidecar::parse_bytes(b, &Sidecar::path_for(path), &bvh.joint_names(), bvh.num_frames())?),
             None => None,
         };
+        if let Some(reading) = sidecar.as_ref().and_then(|s| s.rig.position) {
+            bvh.position_reading = reading;
+        }
         let overrides = match &sidecar {
             Some(s) => RigOverrides {
                 map: s.rig.map.clone(),
@@ -144,6 +149,12 @@ pub struct KeyReport {
     pub key_error_m: f64,
     /// The same over all 19 body joints (the paper's KE).
     pub key_error_all_m: f64,
+    /// Output minus input height of the hips at the authored frame (metres; canonical body).
+    #[serde(default)]
+    pub root_height_change_m: f64,
+    /// Output minus input height of the body's lowest point (a foot, usually) at the authored frame.
+    #[serde(default)]
+    pub lowest_point_change_m: f64,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -189,6 +200,10 @@ pub struct Report {
     #[serde(default)]
     pub keys_from: String,
     pub keys: Vec<KeyReport>,
+    /// Things the animator should look at: keys whose hips or feet moved more than
+    /// [`PLACEMENT_WARNING_M`] vertically from the blocking.
+    #[serde(default)]
+    pub warnings: Vec<String>,
     pub metrics: ClipMetrics,
     pub timing: Timing,
     /// Hash of what produced this output (BVH + sidecar + model + options), set by the
@@ -284,10 +299,18 @@ fn detail_checked(prior: &Prior, shot: &Shot, opts: &DetailOptions, progress: &m
     // Shot space: root planar position relative to the first key's.
     let first = &shot.canonical.root[keys[0].frame];
     let origin = [first[0] / 100.0, first[2] / 100.0];
+    // The model's body stands on y = 0. The blocking's floor (its lowest body point over the keys)
+    // is moved there and back afterwards, so a character on a platform, or a file whose floor is
+    // not at 0, keeps its vertical placement.
+    let floor_cm = keys.iter().map(|k| lowest_point_cm(&shot.canonical, k.frame)).fold(f64::INFINITY, f64::min);
+    let mut input = shot.canonical.clone();
+    for r in &mut input.root {
+        r[1] -= floor_cm;
+    }
     let key_rows: Vec<Vec<f32>> = keys
         .iter()
         .map(|k| {
-            let one = CanonicalMotion { fps, rot: vec![shot.canonical.rot[k.frame]], root: vec![shot.canonical.root[k.frame]] };
+            let one = CanonicalMotion { fps, rot: vec![input.rot[k.frame]], root: vec![input.root[k.frame]] };
             features::to_features(&one, Some(origin)).0
         })
         .collect();
@@ -351,8 +374,20 @@ fn detail_checked(prior: &Prior, shot: &Shot, opts: &DetailOptions, progress: &m
     progress.advance(total_steps, total_steps);
     let sampling_s = sampling.elapsed().as_secs_f64();
 
-    let model_rate = features::from_features(&out, MODEL_FPS, origin);
-    let file_rate = features::resample_to(&model_rate, fps, frames);
+    let mut model_rate = features::from_features(&out, MODEL_FPS, origin);
+    for r in &mut model_rate.root {
+        r[1] += floor_cm;
+    }
+    let mut file_rate = features::resample_to(&model_rate, fps, frames);
+    if opts.sampler.ground_fix {
+        // Nothing goes through the blocking's floor (a one-joint IK: the root is lifted).
+        for f in 0..file_rate.len() {
+            let below = floor_cm - lowest_point_cm(&file_rate, f);
+            if below > 0.0 {
+                file_rate.root[f][1] += below;
+            }
+        }
+    }
     let bvh = shot.mapping.from_canonical(&shot.bvh, &file_rate);
 
     // Retiming: where each key ended up in the final output.
@@ -364,7 +399,7 @@ fn detail_checked(prior: &Prior, shot: &Shot, opts: &DetailOptions, progress: &m
         .map(|(i, k)| ModelKey { frame: k.frame as i64, pose: key_rows[i].clone(), tolerance: tolerances[i], posed: k.posed })
         .collect();
     let landed = refine::retime(&probes, &out_rows, frames, search);
-    let key_reports = keys
+    let key_reports: Vec<KeyReport> = keys
         .iter()
         .enumerate()
         .map(|(i, k)| {
@@ -383,9 +418,12 @@ fn detail_checked(prior: &Prior, shot: &Shot, opts: &DetailOptions, progress: &m
                 posed: (0..NUM_JOINTS).filter(|&j| k.posed[j]).filter_map(|j| shot.joint_name(j).map(str::to_string)).collect(),
                 key_error_m: ke,
                 key_error_all_m: ke_all,
+                root_height_change_m: (file_rate.root[k.frame][1] - shot.canonical.root[k.frame][1]) / 100.0,
+                lowest_point_change_m: (lowest_point_cm(&file_rate, k.frame) - lowest_point_cm(&shot.canonical, k.frame)) / 100.0,
             }
         })
         .collect();
+    let warnings = placement_warnings(&key_reports);
 
     let whole_jitter = metrics::jitter(&model_rate);
     let seam_jitter_ratio = seam_jitter_ratio(&model_rate, &seams);
@@ -408,11 +446,30 @@ fn detail_checked(prior: &Prior, shot: &Shot, opts: &DetailOptions, progress: &m
         windows: starts.len(),
         keys_from: shot.blocking.source.clone(),
         keys: key_reports,
+        warnings,
         metrics: ClipMetrics { foot_skate: metrics::foot_skate(&model_rate), jitter: whole_jitter, seam_jitter_ratio },
         timing: Timing { sampling_s, total_s: started.elapsed().as_secs_f64() },
         content_hash: None,
     };
     Ok(Detailed { bvh, report, model_rate })
+}
+
+/// Height of the body's lowest point (joints and End Sites) at frame `f`, centimetres.
+fn lowest_point_cm(m: &CanonicalMotion, f: usize) -> f64 {
+    m.world_points(f).iter().map(|p| p[1]).fold(f64::INFINITY, f64::min)
+}
+
+fn placement_warnings(keys: &[KeyReport]) -> Vec<String> {
+    let mut out = Vec::new();
+    for k in keys {
+        for (what, change) in [("hips", k.root_height_change_m), ("lowest foot", k.lowest_point_change_m)] {
+            if change.abs() > PLACEMENT_WARNING_M {
+                let dir = if change < 0.0 { "lower" } else { "higher" };
+                out.push(format!("key at frame {}: the {what} sit {:.0} cm {dir} than in the blocking", k.authored_frame, change.abs() * 100.0));
+            }
+        }
+    }
+    out
 }
 
 /// Jitter over the overlaps of a long shot (±2 frames) ÷ jitter over the frames outside them.

@@ -47,6 +47,7 @@
 //! unit = "m"                # optional: "mm" | "cm" | "m" | "in", or a number giving
 //!                           #   centimetres per BVH unit (> 0); default: detected
 //! bind_frame = 0            # optional: frame holding the T-pose / bind pose
+//! position = "translation"  # optional: position channels are translations ("offset": added to OFFSET)
 //! ```
 //!
 //! The tolerance of joint `j` in key `k` is the first of these that is given:
@@ -188,6 +189,8 @@ pub struct Rig {
     pub unit: Option<Unit>,
     /// Frame holding the T-pose / bind pose.
     pub bind_frame: Option<usize>,
+    /// How the BVH's position channels are meant (default: detected per file).
+    pub position: Option<crate::motion::bvh::PositionReading>,
 }
 
 /// A parsed, validated sidecar with every default filled in.
@@ -353,6 +356,8 @@ pub enum InvalidKind {
     },
     /// `[rig].up` is not "y" or "z".
     BadUp { found: String },
+    /// `[rig].position` is not "translation" or "offset".
+    BadPosition { found: String },
     /// `[rig].unit` is not a known unit name or a positive number.
     BadUnit { found: String },
     /// Two `[rig].map` entries map onto the same canonical name.
@@ -469,6 +474,10 @@ impl fmt::Display for InvalidKind {
             InvalidKind::BadUp { found } => {
                 write!(f, "[rig].up = {found} must be \"y\" or \"z\"")
             }
+            InvalidKind::BadPosition { found } => write!(
+                f,
+                "[rig].position = {found} must be \"translation\" (a position channel is the joint's translation, as Blender reads it) or \"offset\" (it is added to OFFSET, as three.js reads it)"
+            ),
             InvalidKind::BadUnit { found } => write!(
                 f,
                 "[rig].unit = {found} must be \"mm\", \"cm\", \"m\", \"in\" or a positive number of centimetres per unit"
@@ -545,6 +554,7 @@ struct RawRig {
     up: Option<Spanned<String>>,
     unit: Option<Spanned<toml::Value>>,
     bind_frame: Option<Spanned<i64>>,
+    position: Option<Spanned<String>>,
 }
 
 // ---------------------------------------------------------------------------
@@ -1025,6 +1035,14 @@ impl Sidecar {
             }
             if let Some(b) = &r.bind_frame {
                 out.rig.bind_frame = Some(cx.frame(b, "[rig].bind_frame")?);
+            }
+            if let Some(p) = &r.position {
+                use crate::motion::bvh::PositionReading;
+                out.rig.position = Some(match p.get_ref().as_str() {
+                    "translation" => PositionReading::Translation,
+                    "offset" => PositionReading::Offset,
+                    other => return Err(cx.err(&p.span(), InvalidKind::BadPosition { found: format!("{other:?}") })),
+                });
             }
         }
 

@@ -155,13 +155,9 @@ fn arms_out(map: &JointMap, w: &PoseWorld) -> bool {
 
 /// File world -> canonical world axes of a pose: up from the spine, left from hips and shoulders,
 /// each snapped to the nearest coordinate axis.
-fn world_axes(map: &JointMap, w: &PoseWorld, up_override: Option<usize>) -> (usize, Mat3) {
+fn world_axes(map: &JointMap, w: &PoseWorld, up_override: Option<Vec3>) -> (usize, Mat3) {
     let (up_axis_idx, up) = match up_override {
-        Some(a) => {
-            let mut u = [0.0; 3];
-            u[a] = 1.0;
-            (a, u)
-        }
+        Some(u) => snap_axis(u, None),
         None => snap_axis(sub(w.pos[src(map, "neck")], w.pos[src(map, "hip")]), None),
     };
     let left_vec = crate::motion::kinematics::add(
@@ -170,6 +166,25 @@ fn world_axes(map: &JointMap, w: &PoseWorld, up_override: Option<usize>) -> (usi
     );
     let (_, left) = snap_axis(left_vec, Some(up_axis_idx));
     (up_axis_idx, [left, up, cross(left, up)])
+}
+
+/// The up direction the animation itself shows: the axis the spine (hip to neck) points along in
+/// most of up to 48 evenly spread frames, when at least two thirds agree. A Y-up skeleton whose
+/// root rotation stands the character up along Z is Z-up, whatever its zero pose says.
+fn animated_up(bvh: &Bvh, map: &JointMap) -> Option<Vec3> {
+    let n = bvh.num_frames();
+    let samples: Vec<usize> = (0..48.min(n)).map(|i| i * n / 48.min(n)).collect();
+    let mut votes: Vec<(Vec3, usize)> = Vec::new();
+    for &f in &samples {
+        let w = pose_world(bvh, bvh_local_pose(bvh, f));
+        let (_, axis) = snap_axis(sub(w.pos[src(map, "neck")], w.pos[src(map, "hip")]), None);
+        match votes.iter_mut().find(|(a, _)| *a == axis) {
+            Some((_, c)) => *c += 1,
+            None => votes.push((axis, 1)),
+        }
+    }
+    let (axis, count) = votes.into_iter().max_by_key(|(_, c)| *c)?;
+    (count * 3 >= samples.len() * 2).then_some(axis)
 }
 
 /// Position of the far end of canonical joint `c`'s bone on the source rig (its mapped child
@@ -310,10 +325,10 @@ impl RigMapping {
         }
         // World axes: up from the spine, left from the hips and shoulders.
         let up_override = match overrides.up.as_deref() {
-            Some("y") | Some("Y") => Some(1),
-            Some("z") | Some("Z") => Some(2),
+            Some("y") | Some("Y") => Some([0.0, 1.0, 0.0]),
+            Some("z") | Some("Z") => Some([0.0, 0.0, 1.0]),
             Some(other) => bail!("{}: [rig] up must be \"y\" or \"z\", not {other:?}", file.display()),
-            None => None,
+            None => animated_up(bvh, &map),
         };
         let (up_axis_idx, w) = world_axes(&map, &bw, up_override);
         let up_axis = ['x', 'y', 'z'][up_axis_idx];
