@@ -194,7 +194,13 @@ fn bone_end(bvh: &Bvh, map: &JointMap, w: &PoseWorld, c: usize) -> Option<Vec3> 
     let s = map.source[c]?;
     let mut canonical = c;
     loop {
-        let end = match skeleton::bone_child(canonical).and_then(|ch| map.source[ch].map(|sc| (ch, sc))) {
+        // The next canonical joint down the bone chain; an unmapped one (a rig without a chest)
+        // is stepped over to the one below it.
+        let mut child = skeleton::bone_child(canonical);
+        while let Some(ch) = child.filter(|&ch| map.source[ch].is_none()) {
+            child = skeleton::bone_child(ch);
+        }
+        let end = match child.and_then(|ch| map.source[ch].map(|sc| (ch, sc))) {
             Some((ch, sc)) => {
                 if norm(sub(w.pos[sc], w.pos[s])) > 1e-6 {
                     return Some(w.pos[sc]);
@@ -203,6 +209,11 @@ fn bone_end(bvh: &Bvh, map: &JointMap, w: &PoseWorld, c: usize) -> Option<Vec3> 
                 continue;
             }
             None if CANONICAL[canonical].name.ends_with("Foot") => foot_tip(bvh, w, map.source[canonical]?),
+            // The chain ends here on this rig (a neck without a head): its End Site ends the bone.
+            None if skeleton::bone_child(canonical).is_some() => {
+                let j = map.source[canonical]?;
+                bvh.joints[j].end_site.map(|e| crate::motion::kinematics::add(w.pos[j], mat_vec(&w.rot[j], e)))
+            }
             None => None,
         };
         return end.filter(|e| norm(sub(*e, w.pos[s])) > 1e-6);
@@ -277,7 +288,7 @@ impl RigMapping {
     /// Measures a rig from a file. `file` names it in errors.
     pub fn new(bvh: &Bvh, bind: &BindPose, overrides: &RigOverrides, file: &Path) -> Result<RigMapping> {
         let names = bvh.joint_names();
-        let map = skeleton::map_joints(&names, &overrides.map, &file.display().to_string())?;
+        let map = skeleton::map_bvh(bvh, &overrides.map, &file.display().to_string())?;
         let (bind_bvh, bind_local, bind_description) = match bind {
             BindPose::Zero => (bvh, zero_pose(bvh), "zero rotation".to_string()),
             BindPose::Frame(f) => {
