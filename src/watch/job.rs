@@ -41,7 +41,10 @@ impl JobState {
 
     /// Finished one way or another (nothing queued or running for it).
     pub fn is_final(self) -> bool {
-        matches!(self, JobState::Done | JobState::Unchanged | JobState::Failed | JobState::Cancelled)
+        matches!(
+            self,
+            JobState::Done | JobState::Unchanged | JobState::Failed | JobState::Cancelled
+        )
     }
 }
 
@@ -72,12 +75,20 @@ impl JobError {
             Some(f) => strip_location(&text, f),
             None => text,
         };
-        JobError { file, line: e.line(), message }
+        JobError {
+            file,
+            line: e.line(),
+            message,
+        }
     }
 
     /// An error about `file` with no line (unreadable, not a regular file).
     pub fn about(file: &Path, message: impl Into<String>) -> JobError {
-        JobError { file: Some(file.to_path_buf()), line: None, message: message.into() }
+        JobError {
+            file: Some(file.to_path_buf()),
+            line: None,
+            message: message.into(),
+        }
     }
 }
 
@@ -97,7 +108,9 @@ fn strip_location(text: &str, file: &Path) -> String {
         return text.to_string();
     };
     for _ in 0..2 {
-        let Some(after) = rest.strip_prefix(':') else { break };
+        let Some(after) = rest.strip_prefix(':') else {
+            break;
+        };
         let digits = after.len() - after.trim_start_matches(|c: char| c.is_ascii_digit()).len();
         if digits == 0 {
             break;
@@ -231,10 +244,23 @@ pub struct Event {
 pub enum EventKind {
     /// The start-up scan found `inputs` blocking files; the daemon now watches (or, with `once`,
     /// works through them).
-    Ready { inputs: usize, out: PathBuf, pid: u32 },
-    Queued { reason: QueueReason },
-    Started { run: u32, method: Method, label: String },
-    Progress { done: usize, total: usize },
+    Ready {
+        inputs: usize,
+        out: PathBuf,
+        pid: u32,
+    },
+    Queued {
+        reason: QueueReason,
+    },
+    Started {
+        run: u32,
+        method: Method,
+        label: String,
+    },
+    Progress {
+        done: usize,
+        total: usize,
+    },
     Done {
         run: u32,
         method: Method,
@@ -244,13 +270,24 @@ pub enum EventKind {
         keys: Vec<KeyRetiming>,
         metrics: ClipMetrics,
     },
-    Failed { error: JobError, error_file: PathBuf },
-    Superseded { run: u32 },
-    Unchanged { output: PathBuf },
+    Failed {
+        error: JobError,
+        error_file: PathBuf,
+    },
+    Superseded {
+        run: u32,
+    },
+    Unchanged {
+        output: PathBuf,
+    },
     /// `run`: the run stopped, or none if the job was only queued.
-    Cancelled { run: Option<u32> },
+    Cancelled {
+        run: Option<u32>,
+    },
     Removed,
-    Warning { message: String },
+    Warning {
+        message: String,
+    },
     Idle,
     Stopped,
 }
@@ -258,18 +295,28 @@ pub enum EventKind {
 impl Event {
     /// A daemon event (no job), now.
     pub(crate) fn daemon(kind: EventKind) -> Event {
-        Event { kind, job: None, file: None, t: now_unix() }
+        Event {
+            kind,
+            job: None,
+            file: None,
+            t: now_unix(),
+        }
     }
 
     /// One JSON object on one line.
     pub fn to_json_line(&self) -> String {
-        serde_json::to_string(self).unwrap_or_else(|e| format!("{{\"event\":\"warning\",\"message\":\"unserialisable event: {e}\"}}"))
+        serde_json::to_string(self).unwrap_or_else(|e| {
+            format!("{{\"event\":\"warning\",\"message\":\"unserialisable event: {e}\"}}")
+        })
     }
 }
 
 /// Seconds since the Unix epoch.
 pub(crate) fn now_unix() -> f64 {
-    SystemTime::now().duration_since(UNIX_EPOCH).map(|d| d.as_secs_f64()).unwrap_or(0.0)
+    SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .map(|d| d.as_secs_f64())
+        .unwrap_or(0.0)
 }
 
 #[cfg(test)]
@@ -281,18 +328,37 @@ mod tests {
         let f = Path::new("/a/b.bvh");
         assert_eq!(strip_location("/a/b.bvh:12:3: bad value", f), "bad value");
         assert_eq!(strip_location("/a/b.bvh:12: bad", f), "bad");
-        assert_eq!(strip_location("/a/b.bvh: cannot read: denied", f), "cannot read: denied");
+        assert_eq!(
+            strip_location("/a/b.bvh: cannot read: denied", f),
+            "cannot read: denied"
+        );
         assert_eq!(strip_location("other: x", f), "other: x");
     }
 
     #[test]
     fn events_are_flat_json_lines_and_read_back() {
-        let e = Event { kind: EventKind::Progress { done: 3, total: 50 }, job: Some(2), file: Some("k.bvh".into()), t: 1.5 };
+        let e = Event {
+            kind: EventKind::Progress { done: 3, total: 50 },
+            job: Some(2),
+            file: Some("k.bvh".into()),
+            t: 1.5,
+        };
         let line = e.to_json_line();
-        assert_eq!(line, r#"{"event":"progress","done":3,"total":50,"job":2,"file":"k.bvh","t":1.5}"#);
+        assert_eq!(
+            line,
+            r#"{"event":"progress","done":3,"total":50,"job":2,"file":"k.bvh","t":1.5}"#
+        );
         assert_eq!(serde_json::from_str::<Event>(&line).unwrap(), e);
-        let idle = Event { kind: EventKind::Idle, job: None, file: None, t: 2.0 };
+        let idle = Event {
+            kind: EventKind::Idle,
+            job: None,
+            file: None,
+            t: 2.0,
+        };
         assert_eq!(idle.to_json_line(), r#"{"event":"idle","t":2.0}"#);
-        assert_eq!(serde_json::from_str::<Event>(&idle.to_json_line()).unwrap(), idle);
+        assert_eq!(
+            serde_json::from_str::<Event>(&idle.to_json_line()).unwrap(),
+            idle
+        );
     }
 }

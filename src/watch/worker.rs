@@ -34,27 +34,64 @@ pub(crate) struct Task {
 /// What a worker tells the coordinator.
 pub(crate) enum WorkerMsg {
     /// The options are resolved; sampling starts.
-    Started { job: JobId, run: u32, method: Method, label: String },
-    Progress { job: JobId, run: u32, done: usize, total: usize },
+    Started {
+        job: JobId,
+        run: u32,
+        method: Method,
+        label: String,
+    },
+    Progress {
+        job: JobId,
+        run: u32,
+        done: usize,
+        total: usize,
+    },
     /// The run is over (written, failed or cancelled); the worker is free again.
-    Finished { worker: usize, job: JobId, run: u32, outcome: Outcome, duration_s: f64 },
+    Finished {
+        worker: usize,
+        job: JobId,
+        run: u32,
+        outcome: Outcome,
+        duration_s: f64,
+    },
 }
 
 pub(crate) enum Outcome {
     /// Output and report written.
-    Written { report: Box<Report>, method: Method },
+    Written {
+        report: Box<Report>,
+        method: Method,
+    },
     Failed(DetailError),
     Cancelled,
 }
 
 /// Runs tasks from `tasks` until the coordinator drops its end.
-pub(crate) fn work(index: usize, prior: Arc<Prior>, tasks: Receiver<Task>, to_coordinator: Sender<Msg>) {
+pub(crate) fn work(
+    index: usize,
+    prior: Arc<Prior>,
+    tasks: Receiver<Task>,
+    to_coordinator: Sender<Msg>,
+) {
     while let Ok(task) = tasks.recv() {
         let started = Instant::now();
         // A panic in one run fails that job, not the daemon.
-        let outcome = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| run(&prior, &task, &to_coordinator)))
-            .unwrap_or_else(|p| Outcome::Failed(DetailError::Internal(anyhow::anyhow!("detailing panicked: {}", panic_text(&p)))));
-        let msg = WorkerMsg::Finished { worker: index, job: task.job, run: task.run, outcome, duration_s: started.elapsed().as_secs_f64() };
+        let outcome = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+            run(&prior, &task, &to_coordinator)
+        }))
+        .unwrap_or_else(|p| {
+            Outcome::Failed(DetailError::Internal(anyhow::anyhow!(
+                "detailing panicked: {}",
+                panic_text(&p)
+            )))
+        });
+        let msg = WorkerMsg::Finished {
+            worker: index,
+            job: task.job,
+            run: task.run,
+            outcome,
+            duration_s: started.elapsed().as_secs_f64(),
+        };
         if to_coordinator.send(Msg::Worker(msg)).is_err() {
             break;
         }
@@ -62,7 +99,10 @@ pub(crate) fn work(index: usize, prior: Arc<Prior>, tasks: Receiver<Task>, to_co
 }
 
 fn panic_text(p: &Box<dyn std::any::Any + Send>) -> String {
-    p.downcast_ref::<&str>().map(|s| s.to_string()).or_else(|| p.downcast_ref::<String>().cloned()).unwrap_or_else(|| "unknown panic".into())
+    p.downcast_ref::<&str>()
+        .map(|s| s.to_string())
+        .or_else(|| p.downcast_ref::<String>().cloned())
+        .unwrap_or_else(|| "unknown panic".into())
 }
 
 fn run(prior: &Prior, task: &Task, tx: &Sender<Msg>) -> Outcome {
@@ -77,7 +117,12 @@ fn run(prior: &Prior, task: &Task, tx: &Sender<Msg>) -> Outcome {
     };
     let method = opts.method.name().parse::<Method>().unwrap_or_default();
     let label = detail::method_label(&opts.method, opts.tolerance);
-    let _ = tx.send(Msg::Worker(WorkerMsg::Started { job: task.job, run: task.run, method, label }));
+    let _ = tx.send(Msg::Worker(WorkerMsg::Started {
+        job: task.job,
+        run: task.run,
+        method,
+        label,
+    }));
     let mut last_sent: Option<Instant> = None;
     let mut progress = |done: usize, total: usize| {
         if cancelled() {
@@ -85,7 +130,12 @@ fn run(prior: &Prior, task: &Task, tx: &Sender<Msg>) -> Outcome {
         }
         if last_sent.is_none_or(|t| t.elapsed() >= PROGRESS_INTERVAL) {
             last_sent = Some(Instant::now());
-            let _ = tx.send(Msg::Worker(WorkerMsg::Progress { job: task.job, run: task.run, done, total }));
+            let _ = tx.send(Msg::Worker(WorkerMsg::Progress {
+                job: task.job,
+                run: task.run,
+                done,
+                total,
+            }));
         }
         true
     };
@@ -100,7 +150,10 @@ fn run(prior: &Prior, task: &Task, tx: &Sender<Msg>) -> Outcome {
     }
     done.report.content_hash = Some(task.hash.clone());
     match done.write(&task.output) {
-        Ok(_) => Outcome::Written { report: Box::new(done.report), method },
+        Ok(_) => Outcome::Written {
+            report: Box::new(done.report),
+            method,
+        },
         Err(e) => Outcome::Failed(e),
     }
 }
