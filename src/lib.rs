@@ -17,11 +17,13 @@
 //!   - [`model::baselines`]: output blending, soft masks, guidance and imputation baselines.
 //! - [`detail`]: one shot in, a BVH and a report out.
 //!   - [`detail::sidecar`]: the optional `shot.toml` beside a blocking file.
+//!   - [`detail::sidecar_edit`]: sidecar edits that keep the user's comments and layout (the dashboard's saves).
 //!   - [`detail::blocking`]: key-frame and posed-joint extraction from blocking files.
 //!   - the pipeline (re-exported at [`detail`]): a user's file -> detailed BVH on its own rig + report.
 //! - [`train`]: mocap folders -> cached windows ([`train::dataset`]), the training loop, checkpoints.
 //! - [`eval`]: the FID encoder, the benchmark, strip pictures.
 //! - [`watch`]: the watch-folder daemon: settled saves -> detailed outputs, job states and events.
+//! - [`tui`]: the terminal dashboard over the daemon: jobs, retiming, quality, speed chart, stick figure, log.
 
 pub mod atomic;
 pub mod detail;
@@ -29,4 +31,5 @@ pub mod eval;
 pub mod model;
 pub mod motion;
 pub mod train;
+pub mod tui;
 pub mod watch;

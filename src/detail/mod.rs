@@ -6,6 +6,7 @@ pub mod error;
 pub mod options;
 mod pipeline;
 pub mod sidecar;
+pub mod sidecar_edit;
 
 pub use error::DetailError;
 pub use options::{DetailOptions, DetailRequest};
