@@ -144,13 +144,22 @@ fn legs_down(map: &JointMap, w: &PoseWorld) -> bool {
     })
 }
 
-/// Arms roughly horizontal (T-pose or a wide A-pose), not hanging down as in a walk.
-fn arms_out(map: &JointMap, w: &PoseWorld) -> bool {
-    let up = normalize(sub(w.pos[src(map, "neck")], w.pos[src(map, "hip")]));
-    ["l", "r"].iter().all(|s| {
-        let arm = normalize(sub(w.pos[src(map, &format!("{s}Hand"))], w.pos[src(map, &format!("{s}Shldr"))]));
-        dot(arm, up).abs() < 0.5
-    })
+/// The bind pose `data/bind_poses.toml` holds for a convention, on this file's joints (joints it
+/// does not list stay at zero rotation), if it holds one.
+fn stored_bind_pose(bvh: &Bvh, convention: &str) -> Option<(Vec<Mat3>, Vec<Vec3>)> {
+    type Poses = std::collections::BTreeMap<String, std::collections::BTreeMap<String, [f64; 3]>>;
+    static POSES: std::sync::OnceLock<Poses> = std::sync::OnceLock::new();
+    let poses = POSES.get_or_init(|| toml::from_str(include_str!("../../data/bind_poses.toml")).expect("data/bind_poses.toml is valid"));
+    let pose = poses.get(convention)?;
+    let (mut rots, trans) = zero_pose(bvh);
+    let mut found = 0;
+    for (j, joint) in bvh.joints.iter().enumerate() {
+        if let Some(e) = pose.get(&joint.name) {
+            rots[j] = crate::motion::kinematics::euler_to_mat([2, 0, 1], *e);
+            found += 1;
+        }
+    }
+    (found > 0).then_some((rots, trans))
 }
 
 /// File world -> canonical world axes of a pose: up from the spine, left from hips and shoulders,
@@ -315,12 +324,15 @@ impl RigMapping {
             BindPose::Auto => {
                 let zero = zero_pose(bvh);
                 let frame0 = pose_world(bvh, bvh_local_pose(bvh, 0));
+                // Frame 0 is swung onto the T-pose rather than used as it is: a T-pose frame comes
+                // back as itself, a fighting stance with the arms out does not pass for one.
+                let stored = stored_bind_pose(bvh, &map.convention);
                 if legs_down(&map, &pose_world(bvh, zero.clone())) {
                     (bvh, zero, "zero rotation".to_string())
-                } else if legs_down(&map, &frame0) && arms_out(&map, &frame0) {
-                    (bvh, bvh_local_pose(bvh, 0), "frame 0 (zero rotation is not a rest pose)".to_string())
+                } else if let Some(pose) = stored.filter(|p| legs_down(&map, &pose_world(bvh, p.clone()))) {
+                    (bvh, pose, format!("the {} rig's bind pose (data/bind_poses.toml)", map.convention))
                 } else if legs_down(&map, &frame0) {
-                    (bvh, derive_t_pose(bvh, &map, 0), "T-pose derived from frame 0 (neither zero rotation nor frame 0 is a T-pose)".to_string())
+                    (bvh, derive_t_pose(bvh, &map, 0), "T-pose derived from frame 0 (zero rotation is not a rest pose)".to_string())
                 } else {
                     bail!(
                         "{}: neither the zero-rotation pose nor frame 0 has the legs below the hips; set [rig] bind_frame in the sidecar to a T-pose frame",
