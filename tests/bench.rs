@@ -2,7 +2,7 @@
 //! blocking follows the paper's recipe, cases round-trip through BVH + sidecar, and the table,
 //! ablation and speed runs write well-formed, finite, reproducible outputs.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::sync::OnceLock;
 
 use unblock::eval::bench::*;
@@ -14,6 +14,7 @@ use unblock::eval::encoder::{fit_encoder, EncoderConfig, EncoderTrainOptions, Mo
 use unblock::motion::features::{self, rot_offset, Normalizer, FEATURE_DIM};
 use unblock::model::{Denoiser, ModelConfig};
 use unblock::model::refine::{MethodParams, SamplerConfig};
+use unblock::motion::kinematics::{axis_rotation, euler_to_mat, mat_to_euler, mat_vec};
 use unblock::motion::retarget::{BindPose, CanonicalMotion, RigMapping, RigOverrides};
 use unblock::motion::skeleton::{self, IMPORTANT_JOINTS, NUM_JOINTS};
 
@@ -78,7 +79,7 @@ fn clip(take: u64, start: usize) -> Vec<f32> {
 }
 
 fn options(stem: &Path, threads: usize) -> BenchOptions {
-    BenchOptions { clips: 3, seed: 11, out_stem: stem.to_owned(), progress: false, threads, sampler: SamplerConfig::fast(), ..BenchOptions::default() }
+    BenchOptions { clips: 3, seed: 11, out_stem: stem.to_owned(), progress: BenchProgress::none(), threads, sampler: SamplerConfig::fast(), ..BenchOptions::default() }
 }
 
 #[test]
@@ -221,16 +222,21 @@ fn real_clips_from_a_bvh_folder() {
     }
     std::fs::write(dir.path().join("broken.bvh"), "not a bvh").unwrap();
     let cache = dir.path().join("cache");
-    let clips = real_clips(Some(dir.path()), &cache, 4, 5).unwrap();
+    let set = real_clips(Some(dir.path()), &cache, 4, 5).unwrap();
+    assert!(set.warnings.iter().any(|w| w.starts_with("skipping") && w.contains("broken.bvh")), "{:?}", set.warnings);
+    assert!(set.clips.iter().all(|c| c.source == "a.bvh" || c.source == "sub/b.bvh"), "sources relative to the folder");
+    let clips = set.windows();
     assert_eq!(clips.len(), 4);
     for c in &clips {
         assert_eq!(c.len(), WINDOW * FEATURE_DIM);
         assert_eq!((c[0], c[2]), (0.0, 0.0), "root relative to the first frame");
         assert!(c.iter().all(|v| v.is_finite()));
     }
-    assert_eq!(real_clips(Some(dir.path()), &cache, 4, 5).unwrap(), clips);
-    assert_ne!(real_clips(Some(dir.path()), &cache, 4, 6).unwrap(), clips);
-    assert_eq!(real_clips(Some(dir.path()), &cache, 100, 5).unwrap().len(), 6);
+    assert_eq!(real_clips(Some(dir.path()), &cache, 4, 5).unwrap().windows(), clips);
+    assert_ne!(real_clips(Some(dir.path()), &cache, 4, 6).unwrap().windows(), clips);
+    let all = real_clips(Some(dir.path()), &cache, 100, 5).unwrap();
+    assert_eq!(all.clips.len(), 6);
+    assert!(all.warnings.iter().any(|w| w == "only 6 clips available (asked for 100)"), "{:?}", all.warnings);
 }
 
 fn finite(v: &serde_json::Value, key: &str) -> f64 {
@@ -242,18 +248,44 @@ fn finite(v: &serde_json::Value, key: &str) -> f64 {
 #[test]
 fn run_bench_writes_the_table() {
     let fx = fixture();
-    let clips = split_windows(&fx.ds, true, 3, 1);
-    let train = split_windows(&fx.ds, false, 3, 2);
+    let clips = split_clips(&fx.ds, true, 3, 1);
+    let train = split_clips(&fx.ds, false, 3, 2);
     assert_eq!(clips.len(), 3);
+    assert_eq!(clips.iter().map(|c| c.window.clone()).collect::<Vec<_>>(), split_windows(&fx.ds, true, 3, 1));
     let dir = tempfile::tempdir().unwrap();
     let stem = dir.path().join("out/table1");
     let mut opts = options(&stem, 2);
     opts.methods = Some(vec!["refine c=0.5".into(), "no-tolerance".into()]);
+    let heard = std::sync::Arc::new(std::sync::Mutex::new(Vec::new()));
+    let h = heard.clone();
+    opts.progress = BenchProgress::new(move |done, total| h.lock().unwrap().push((done, total)));
     let report = run_bench_with(&opts, &fx.prior, &fx.encoder, &clips, &train).unwrap();
     assert_eq!(report.rows.len(), 2);
+    // 2 methods + linear + spline on 3 clips: every job heard once, ending at 12 of 12.
+    let heard = heard.lock().unwrap().clone();
+    assert_eq!(heard.len(), 13, "{heard:?}");
+    assert_eq!(heard.iter().map(|h| h.0).max(), Some(12));
+    assert!(heard.iter().all(|h| h.1 == 12));
+    assert_eq!(report.interpolated.iter().map(|r| r.method.as_str()).collect::<Vec<_>>(), ["linear", "spline"]);
+    for r in report.rows.iter().chain(&report.interpolated) {
+        for (k, v) in [("ke_left", r.ke_left), ("ke_right", r.ke_right), ("joint_speed", r.joint_speed), ("joint_speed_ratio", r.joint_speed_ratio), ("pose_speed_fd", r.pose_speed_fd)] {
+            assert!(v.is_finite() && v >= 0.0, "{} {k} = {v}", r.method);
+        }
+        assert!((r.joint_speed_ratio * report.reference.joint_speed - r.joint_speed).abs() < 1e-9);
+    }
+    // The interpolated keys pass through the keys: (almost) no key error.
+    for r in &report.interpolated {
+        assert!(r.ke < 0.01 && r.ke_all < 0.01, "{}: KE {} / {}", r.method, r.ke, r.ke_all);
+    }
+    let f = &report.reference;
+    assert!(f.joint_speed > 0.0 && f.pose_speed_fd_floor.is_finite() && f.ke_left.is_finite() && f.ke_right.is_finite());
+    // Synthetic takes are all "other": no group table repeats the whole one.
+    assert!(report.groups.is_empty());
+    assert!(report.warnings.is_empty(), "{:?}", report.warnings);
+    assert_eq!(report.markdown, std::fs::read_to_string(dir.path().join("out/table1.md")).unwrap());
 
     let md = std::fs::read_to_string(dir.path().join("out/table1.md")).unwrap();
-    for needle in ["| refine c=0.5 |", "| no-tolerance |", "real clips (reference)", "FootSkate", "KE(all)", "s/clip", "seed 11", "ddim 50 steps", "Paper targets"] {
+    for needle in ["| refine c=0.5 |", "| no-tolerance |", "real clips (reference)", "FootSkate", "KE(all)", "s/clip", "seed 11", "ddim 50 steps", "Paper targets", "| linear (keys, no model) |", "| spline (keys, no model) |", "speed ÷ real", "PS-FD", "KE L", "Targets (issue", "| joint speed ÷ real in 0.9–1.1 |"] {
         assert!(md.contains(needle), "{needle:?} missing from\n{md}");
     }
     let json: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.path().join("out/table1.json")).unwrap()).unwrap();
@@ -266,7 +298,7 @@ fn run_bench_writes_the_table() {
     assert_eq!(rows[0]["method"], "refine c=0.5");
     assert_eq!(rows[1]["method"], "no-tolerance");
     for r in rows {
-        for k in ["footskate", "jitter", "fid", "fid_lo", "fid_hi", "ke", "ke_all", "seconds_per_clip"] {
+        for k in ["footskate", "jitter", "fid", "fid_lo", "fid_hi", "ke", "ke_all", "ke_left", "ke_right", "joint_speed", "joint_speed_ratio", "pose_speed_fd", "seconds_per_clip"] {
             finite(r, k);
         }
         assert!(finite(r, "fid") >= 0.0 && finite(r, "fid_lo") <= finite(r, "fid_hi"));
@@ -305,6 +337,7 @@ fn ratios_judge_against_the_paper_targets() {
         ke,
         ke_all: ke,
         seconds_per_clip: 0.1,
+        ..BenchRow::default()
     };
     let report = BenchReport {
         clips: 1,
@@ -315,7 +348,8 @@ fn ratios_judge_against_the_paper_targets() {
         data: "test split".into(),
         fid_bootstrap_reps: 0,
         rows: vec![row("refine c=0.5", 0.5, 0.7, 0.4, 2.0), row("no-tolerance", 1.0, 1.0, 1.0, 1.0), row("blend c=0.5", 0.4, 2.0, 2.0, 2.0)],
-        reference: ReferenceRow { footskate: 0.4, jitter: 0.4, fid_floor: 0.0, fid_floor_lo: 0.0, fid_floor_hi: 0.0, ke: 0.0, ke_all: 0.0 },
+        reference: ReferenceRow { footskate: 0.4, jitter: 0.4, fid_floor: 0.0, fid_floor_lo: 0.0, fid_floor_hi: 0.0, ke: 0.0, ke_all: 0.0, ..ReferenceRow::default() },
+        ..BenchReport::default()
     };
     let text = ratios(&report);
     let line = |name: &str| text.lines().find(|l| l.starts_with(&format!("| {name} |"))).unwrap().to_string();
@@ -361,6 +395,200 @@ fn speed_bench_times_both_samplers() {
     assert!(r.markdown.contains("| ddim 50 steps") && r.markdown.contains("| ddpm 100 steps"), "{}", r.markdown);
 }
 
+#[test]
+fn clips_are_grouped_by_their_source() {
+    use ClipGroup::*;
+    for (source, group) in [
+        ("cmu-daz-acrnn/salsa/05.bvh", DanceMartial),
+        ("cmu-daz-acrnn/martial/07.bvh", DanceMartial),
+        ("cmu-daz-acrnn/indian/13.bvh", DanceMartial),
+        ("bandai-namco/dataset-1/dataset-1_walk-left_tired_001.bvh", Locomotion),
+        ("bandai-namco/dataset-1/dataset-1_dash_giant_001.bvh", Locomotion),
+        ("bandai-namco/dataset-2/dataset-2_run_active_010.bvh", Locomotion),
+        ("bandai-namco/dataset-2/dataset-2_walk-turn-right_normal_030.bvh", Locomotion),
+        ("bandai-namco/dataset-1/dataset-1_punch_normal_002.bvh", Other),
+        ("bandai-namco/dataset-1/dataset-1_bow_active_001.bvh", Other),
+        ("cmu-mb/16/16_27.bvh", Locomotion),
+        ("cmu-extra/3dsmax/131_02.bvh", Locomotion),
+        ("cmu-extra/3dsmax/131_03.bvh", Other),
+        ("cmu-iclone/001_14.bvh", Other),
+        ("synthetic/00.bvh", Other),
+    ] {
+        assert_eq!(ClipGroup::of(source), group, "{source}");
+        assert_eq!(Clip::new(Vec::new(), source).group(), group);
+    }
+    // The project's test split holds both test sets the benchmark reports apart.
+    let test = unblock::train::dataset::Manifest::builtin().test;
+    for g in [DanceMartial, Locomotion, Other] {
+        assert!(test.iter().any(|t| ClipGroup::of(t) == g), "no {g} take in the test split");
+    }
+    assert_eq!(serde_json::to_string(&DanceMartial).unwrap(), "\"dance/martial\"");
+}
+
+#[test]
+fn group_tables_split_the_clips_by_source() {
+    let fx = fixture();
+    let mut clips = split_clips(&fx.ds, true, 3, 1);
+    let train = split_clips(&fx.ds, false, 3, 2);
+    clips[0].source = "cmu-daz-acrnn/salsa/05.bvh".into();
+    clips[1].source = "cmu-mb/16/16_27.bvh".into();
+    let dir = tempfile::tempdir().unwrap();
+    let mut opts = options(&dir.path().join("groups"), 2);
+    opts.methods = Some(vec!["no-tolerance".into()]);
+    let r = run_bench_with(&opts, &fx.prior, &fx.encoder, &clips, &train).unwrap();
+    let groups: Vec<(ClipGroup, usize)> = r.groups.iter().map(|g| (g.group, g.clips)).collect();
+    assert_eq!(groups, [(ClipGroup::DanceMartial, 1), (ClipGroup::Locomotion, 1), (ClipGroup::Other, 1)]);
+    for g in &r.groups {
+        assert_eq!((g.rows.len(), g.interpolated.len()), (1, 2));
+        assert!(g.rows[0].footskate.is_finite() && g.rows[0].pose_speed_fd.is_finite());
+    }
+    // A group's numbers are its clips' own: the per-clip means of the three groups average to the whole.
+    let mean_fs: f64 = r.groups.iter().map(|g| g.rows[0].footskate).sum::<f64>() / 3.0;
+    assert!((mean_fs - r.rows[0].footskate).abs() < 1e-9);
+    // The training windows are all "other": only that group has floors.
+    assert!(r.groups[0].reference.fid_floor.is_nan() && r.groups[2].reference.fid_floor.is_finite());
+    for needle in ["## dance/martial clips (1 of 3)", "## locomotion clips (1 of 3)", "### locomotion clips (1)"] {
+        assert!(r.markdown.contains(needle), "{needle:?} missing from\n{}", r.markdown);
+    }
+}
+
+#[test]
+fn linear_interpolation_reproduces_the_keys() {
+    // Per channel: exact at the keys, linear between them, held outside them.
+    let keys = vec![vec![0.0, 10.0, -5.0], vec![10.0, -20.0, -5.0]];
+    let out = interpolate_channels(&[3.0, 13.0], &keys, 20, Interpolation::Linear);
+    assert_eq!(out.len(), 20 * 3);
+    let at = |f: usize| &out[f * 3..f * 3 + 3];
+    assert_eq!(at(3), keys[0].as_slice());
+    assert_eq!(at(13), keys[1].as_slice());
+    assert_eq!(at(0), keys[0].as_slice());
+    assert_eq!(at(19), keys[1].as_slice());
+    assert_eq!(at(8), &[5.0, -5.0, -5.0]);
+    // On a blocking case: the window's feature rows at the key frames are the keys.
+    let c = clip(2, 0);
+    let mut case = synthetic_case(&c, &mut case_rng(5, 0));
+    case.keys.truncate(2);
+    let w = interpolated_window(&case, Interpolation::Linear).unwrap();
+    assert_eq!(w.len(), c.len());
+    for k in &case.keys {
+        let row = &w[k.frame * FEATURE_DIM..(k.frame + 1) * FEATURE_DIM];
+        for d in 0..FEATURE_DIM {
+            assert!((row[d] - k.pose[d]).abs() < 1e-4, "key {} dim {d}: {} vs {}", k.frame, row[d], k.pose[d]);
+        }
+    }
+}
+
+#[test]
+fn spline_passes_through_the_keys() {
+    let times = [0.0, 4.0, 10.0, 12.0];
+    let keys: Vec<Vec<f64>> = vec![vec![0.0, 1.0], vec![8.0, -3.0], vec![2.0, 5.0], vec![9.0, 0.0]];
+    let out = interpolate_channels(&times, &keys, 16, Interpolation::Spline);
+    for (t, k) in times.iter().zip(&keys) {
+        assert_eq!(&out[*t as usize * 2..*t as usize * 2 + 2], k.as_slice(), "key at {t}");
+    }
+    assert_eq!(&out[15 * 2..], keys[3].as_slice(), "held after the last key");
+    let linear = interpolate_channels(&times, &keys, 16, Interpolation::Linear);
+    assert!(out.iter().zip(&linear).any(|(a, b)| (a - b).abs() > 0.1), "a spline is not the polyline");
+    // No kink at an interior key: the slopes either side of frame 4 agree far better than the polyline's.
+    let kink = |v: &[f64]| ((v[5 * 2] - v[4 * 2]) - (v[4 * 2] - v[3 * 2])).abs();
+    assert!(kink(&out) < 0.5 * kink(&linear), "{} vs {}", kink(&out), kink(&linear));
+    // On a blocking case, with every key.
+    let case = synthetic_case(&clip(3, 1), &mut case_rng(9, 0));
+    let w = interpolated_window(&case, Interpolation::Spline).unwrap();
+    for k in &case.keys {
+        let row = &w[k.frame * FEATURE_DIM..(k.frame + 1) * FEATURE_DIM];
+        assert!(row.iter().zip(&k.pose).all(|(a, b)| (a - b).abs() < 1e-4), "key {}", k.frame);
+    }
+}
+
+#[test]
+fn euler_filter_avoids_a_350_degree_jump() {
+    let filtered = euler_filter([175.0, 0.0, 0.0], [-175.0, 0.0, 0.0]);
+    assert_eq!(filtered, [185.0, 0.0, 0.0]);
+    let out = interpolate_channels(&[0.0, 10.0], &[vec![175.0, 0.0, 0.0], filtered.to_vec()], 11, Interpolation::Linear);
+    assert_eq!(out[5 * 3], 180.0, "halfway is 180°, not 0°");
+    // The other Euler solution, for every Tait-Bryan order: same rotation, nearest the previous key.
+    for order in [[0, 1, 2], [0, 2, 1], [1, 0, 2], [1, 2, 0], [2, 0, 1], [2, 1, 0]] {
+        let want = [10.0, 95.0, 20.0]; // past the ±90° a decomposition gives the middle angle
+        let m = euler_to_mat(order, want);
+        let stored = mat_to_euler(order, &m);
+        assert!(stored[1].abs() <= 90.0 + 1e-9);
+        let got = euler_filter([12.0, 85.0, 18.0], stored);
+        assert!((0..3).all(|i| (got[i] - want[i]).abs() < 1e-6), "order {order:?}: {got:?} from {stored:?}");
+        let back = euler_to_mat(order, got);
+        assert!((0..3).all(|i| (0..3).all(|j| (back[i][j] - m[i][j]).abs() < 1e-9)));
+    }
+    // A blocking whose hip turns from 170° to 190° turns through 180° halfway, not back through 0°.
+    let turn = |deg: f64| {
+        let mut rest = [unblock::motion::kinematics::IDENTITY; NUM_JOINTS];
+        rest[0] = axis_rotation(1, deg);
+        rest
+    };
+    let motion = CanonicalMotion { fps: MODEL_FPS, rot: vec![turn(170.0), turn(-170.0)], root: vec![[0.0, 85.0, 0.0]; 2] };
+    let (rows, _) = features::to_features(&motion, Some([0.0, 0.0]));
+    let key = |k: usize, frame: usize| CaseKey { frame, source: frame, pose: rows[k * FEATURE_DIM..(k + 1) * FEATURE_DIM].to_vec(), posed: [true; NUM_JOINTS] };
+    let case = Case { clip: vec![0.0; 20 * FEATURE_DIM], keys: vec![key(0, 0), key(1, 10)] };
+    for kind in Interpolation::ALL {
+        let w = interpolated_window(&case, kind).unwrap();
+        let m = features::from_features(&w, MODEL_FPS, [0.0, 0.0]);
+        let facing = mat_vec(&m.rot[5][0], [0.0, 0.0, 1.0]);
+        assert!(facing[2] < -0.99, "{}: facing {facing:?} halfway", kind.name());
+    }
+}
+
+#[test]
+fn denoiser_probe_on_a_tiny_model() {
+    let fx = fixture();
+    let windows = split_windows(&fx.ds, true, 5, 3);
+    let opts = ProbeOptions { windows: 5, timesteps: vec![0, 5, 50, 99], batch: 2 };
+    let heard = std::sync::Arc::new(std::sync::Mutex::new(Vec::new()));
+    let h = heard.clone();
+    let progress = BenchProgress::new(move |done, total| h.lock().unwrap().push((done, total)));
+    let r = denoiser_probe(&fx.prior, &windows, &opts, 7, &progress).unwrap();
+    assert_eq!(r.windows, 5);
+    assert_eq!(r.rows.iter().map(|x| x.t).collect::<Vec<_>>(), [0, 5, 50, 99]);
+    for x in &r.rows {
+        for v in [x.r_energy_ratio, x.r_mse, x.u_energy_ratio, x.u_mse] {
+            assert!(v.is_finite() && v >= 0.0, "t = {}: {v}", x.t);
+        }
+    }
+    assert!(r.condition_energy_ratio.is_finite() && r.condition_energy_ratio > 0.0);
+    // 3 batches x 4 timesteps x (R, U) forwards.
+    assert_eq!(heard.lock().unwrap().last(), Some(&(24, 24)));
+    // Reproducible from the seed; another seed draws other keys and noise.
+    let none = BenchProgress::none();
+    assert_eq!(denoiser_probe(&fx.prior, &windows, &opts, 7, &none).unwrap().rows, r.rows);
+    assert_ne!(denoiser_probe(&fx.prior, &windows, &opts, 8, &none).unwrap().rows, r.rows);
+    assert_eq!(probe_conditions(&windows, 7).len(), 5);
+    assert!(r.markdown.contains("| 5 |") && r.markdown.contains("energy 0.97–1.03, MSE ≤ 0.01"), "{}", r.markdown);
+    // A timestep past the schedule is an error naming it.
+    let late = ProbeOptions { timesteps: vec![500], ..opts.clone() };
+    let err = denoiser_probe(&fx.prior, &windows, &late, 7, &none).unwrap_err().to_string();
+    assert!(err.contains("500") && err.contains("100-step"), "{err}");
+}
+
+#[test]
+fn denoiser_probe_of_a_perfect_denoiser() {
+    let fx = fixture();
+    let windows = split_windows(&fx.ds, true, 4, 5);
+    let opts = ProbeOptions { windows: 4, timesteps: vec![0, 5, 50, 99], batch: 3 };
+    // Given the window itself as condition, "R" returns it: energy ratio 1 and no error at every t.
+    // "U" returns x_t: the window at t = 0, mostly noise (far more motion) at t = 99.
+    let mut oracle = |x_t: &candle_core::Tensor, _t: &[usize], cond: Option<&candle_core::Tensor>| -> anyhow::Result<candle_core::Tensor> { Ok(cond.unwrap_or(x_t).clone()) };
+    let r = denoiser_probe_with(&fx.prior, &windows, &windows, &opts, 0, &BenchProgress::none(), &mut oracle).unwrap();
+    assert!((r.condition_energy_ratio - 1.0).abs() < 1e-12);
+    for x in &r.rows {
+        assert!((x.r_energy_ratio - 1.0).abs() < 1e-12 && x.r_mse < 1e-12, "t = {}: {x:?}", x.t);
+    }
+    let (first, last) = (&r.rows[0], &r.rows[3]);
+    assert!(first.u_mse < 2e-3 && first.u_mse < last.u_mse, "{first:?} {last:?}");
+    assert!(last.u_energy_ratio > 2.0, "{last:?}");
+    // R passes the targets at t ≤ 50; nothing is judged at t = 99.
+    let line = |t: usize| r.markdown.lines().find(|l| l.starts_with(&format!("| {t} |"))).unwrap().to_string();
+    assert!(line(5).starts_with("| 5 | 1.00: pass | 0: pass |"), "{}", line(5));
+    assert!(!line(99).contains("pass") && !line(99).contains("FAIL"), "{}", line(99));
+}
+
 /// On the project's mocap and model, when present: a few clips of every method (timings for
 /// planning a full run). `cargo test --release --test bench -- --ignored --nocapture`.
 #[test]
@@ -378,17 +606,19 @@ fn smoke_on_the_project_data() {
     let mut o = EncoderTrainOptions::new(30, 1);
     o.config = EncoderConfig::tiny(FEATURE_DIM, WINDOW);
     let (encoder, _) = fit_encoder(&ds, &o).unwrap();
-    let clips = split_windows(&ds, true, 6, 0);
-    let train = split_windows(&ds, false, 6, 1);
+    let clips = split_clips(&ds, true, 6, 0);
+    let train = split_clips(&ds, false, 6, 1);
     let dir = tempfile::tempdir().unwrap();
-    let opts = BenchOptions { clips: 6, progress: true, out_stem: dir.path().join("smoke"), ..BenchOptions::default() };
+    let progress = BenchProgress::new(|done, total| eprint!("\r{done}/{total}"));
+    let opts = BenchOptions { clips: 6, progress, out_stem: dir.path().join("smoke"), ..BenchOptions::default() };
     let r = run_bench_with(&opts, &prior, &encoder, &clips, &train).unwrap();
-    println!("{}", ratios(&r));
-    let case = synthetic_case(&clips[0], &mut case_rng(0, 0));
+    println!("{}", r.markdown);
+    let case = synthetic_case(&clips[0].window, &mut case_rng(0, 0));
     let path = write_case(&case, dir.path(), "case0", 0.5, Some(0)).unwrap();
     let s = speed_bench(&prior, &path, 3).unwrap();
     println!("{}", s.markdown);
     let out = Path::new(env!("CARGO_MANIFEST_DIR")).join("target/bench-smoke");
     let opts = BenchOptions { out_stem: out.join("ablation"), ..opts };
-    run_ablations_with(&opts, &prior, &encoder, &clips[..3]).unwrap();
+    let windows: Vec<Vec<f32>> = clips[..3].iter().map(|c| c.window.clone()).collect();
+    run_ablations_with(&opts, &prior, &encoder, &windows).unwrap();
 }

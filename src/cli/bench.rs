@@ -1,13 +1,20 @@
-//! `unblock bench`: Table 1, the ablations, and the speed benchmark.
+//! `unblock bench`: Table 1, the ablations, the speed benchmark and the denoiser probe. Draws the
+//! library's progress as a bar on stderr, prints its warnings there, and prints each report's
+//! markdown once on stdout.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
 
 use anyhow::Result;
-use unblock::eval::bench;
+use unblock::eval::bench::{self, BenchProgress, ProbeOptions, PROBE_TIMESTEPS};
 use unblock::model::method::SamplerKind;
 use unblock::model::refine::SamplerConfig;
+use unblock::model::Progress;
 
-/// The paper's Table 1 on synthetic blocking from held-out mocap (or --ablations, or --speed).
+use crate::cli::progress::Bar;
+
+/// The paper's Table 1 on synthetic blocking from held-out mocap (or --ablations, --speed, --denoiser).
 #[derive(clap::Args)]
 pub struct BenchArgs {
     /// Folder of BVH on a supported rig, searched recursively (default: the project's test split).
@@ -15,22 +22,34 @@ pub struct BenchArgs {
     pub data: Option<PathBuf>,
     #[arg(long, default_value_t = 100)]
     pub clips: usize,
-    /// Methods to run, by label ("refine c=0.5") or name ("softmask"); default: all.
+    /// Methods to run, by label ("refine c=0.5") or name ("softmask"); default: all. The linear
+    /// and spline rows always run.
     #[arg(long, num_args = 1..)]
     pub methods: Option<Vec<String>>,
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
-    /// Output stem: writes STEM.md and STEM.json.
-    #[arg(long, default_value = "bench/table1")]
-    pub out: PathBuf,
+    /// Output stem: writes STEM.md and STEM.json (default: bench/table1, bench/ablations,
+    /// bench/speed or bench/denoiser, by what runs).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
     #[arg(long, value_enum, default_value = "ddim")]
     pub sampler: SamplerKind,
     /// Run the ablations (refinement interval, anchored vs running, fast vs 1000-step) instead.
-    #[arg(long)]
+    #[arg(long, conflicts_with_all = ["speed", "denoiser"])]
     pub ablations: bool,
     /// Time detailing a 3 s blocking and the model's forward / training step instead.
-    #[arg(long)]
+    #[arg(long, conflicts_with = "denoiser")]
     pub speed: bool,
+    /// Probe the denoiser alone instead: x̂₀ of R and U from one forward on held-out windows
+    /// noised to each --probe-t, against the real windows (motion energy and MSE).
+    #[arg(long)]
+    pub denoiser: bool,
+    /// Held-out windows the denoiser probe uses.
+    #[arg(long, default_value_t = 200)]
+    pub windows: usize,
+    /// Timesteps the denoiser probe noises to.
+    #[arg(long, value_delimiter = ',', default_values_t = PROBE_TIMESTEPS)]
+    pub probe_t: Vec<usize>,
     #[arg(long, default_value_t = 2)]
     pub threads: usize,
     /// Model folder (default: models/default).
@@ -42,37 +61,82 @@ pub struct BenchArgs {
     pub cache: PathBuf,
 }
 
+impl BenchArgs {
+    /// The output stem: --out, else the mode's own file under bench/.
+    fn out_stem(&self) -> PathBuf {
+        let mode = if self.ablations {
+            "ablations"
+        } else if self.speed {
+            "speed"
+        } else if self.denoiser {
+            "denoiser"
+        } else {
+            "table1"
+        };
+        self.out.clone().unwrap_or_else(|| Path::new("bench").join(mode))
+    }
+
+    fn options(&self, progress: BenchProgress) -> bench::BenchOptions {
+        bench::BenchOptions {
+            data: self.data.clone(),
+            cache: self.cache.clone(),
+            clips: self.clips,
+            methods: self.methods.clone(),
+            seed: self.seed,
+            sampler: SamplerConfig::of_kind(self.sampler),
+            model_dir: self.model.clone(),
+            encoder_dir: self.encoder.clone(),
+            out_stem: self.out_stem(),
+            progress,
+            threads: self.threads.max(1),
+        }
+    }
+}
+
+/// A bar (the project's style, shown once the work has run half a second) fed by the library's
+/// observer from its worker threads. The bar clears when the last copy of the observer is dropped.
+fn bar(label: &str) -> BenchProgress {
+    let bar = Arc::new(Mutex::new(Bar::new(label, Duration::from_millis(500))));
+    BenchProgress::new(move |done, total| {
+        if let Ok(mut b) = bar.lock() {
+            b.advance(done, total);
+        }
+    })
+}
+
+fn warn(warnings: &[String]) {
+    for w in warnings {
+        eprintln!("warning: {w}");
+    }
+}
+
 pub fn run(a: &BenchArgs) -> Result<()> {
+    let out = a.out_stem();
+    let started = std::time::Instant::now();
     if a.speed {
-        let md = bench::speed_markdown(&a.model, &a.cache, a.data.as_deref())?;
-        println!("{md}");
-        let path = bench::with_ext(&a.out, "md");
-        unblock::atomic::write(&path, md.as_bytes())?;
+        let page = bench::speed_markdown(&a.model, &a.cache, a.data.as_deref())?;
+        warn(&page.warnings);
+        println!("{}", page.markdown);
+        let path = bench::with_ext(&out, "md");
+        unblock::atomic::write(&path, page.markdown.as_bytes())?;
         println!("wrote {}", path.display());
         return Ok(());
     }
-    let opts = bench::BenchOptions {
-        data: a.data.clone(),
-        cache: a.cache.clone(),
-        clips: a.clips,
-        methods: a.methods.clone(),
-        seed: a.seed,
-        sampler: SamplerConfig::of_kind(a.sampler),
-        model_dir: a.model.clone(),
-        encoder_dir: a.encoder.clone(),
-        out_stem: a.out.clone(),
-        progress: true,
-        threads: a.threads.max(1),
-    };
-    let started = std::time::Instant::now();
-    if a.ablations {
-        let report = bench::run_ablations(&opts, a.clips)?;
-        println!("{}", bench::ablation_markdown(&report));
+    // Each run owns its options, and with them the bar: it is cleared before anything prints.
+    let (warnings, markdown, png) = if a.denoiser {
+        let probe = ProbeOptions { windows: a.windows, timesteps: a.probe_t.clone(), ..ProbeOptions::default() };
+        let r = bench::run_probe(&a.options(bar("denoiser probe")), &probe)?;
+        (r.warnings, r.markdown, false)
+    } else if a.ablations {
+        let r = bench::run_ablations(&a.options(bar("ablations")), a.clips)?;
+        (r.warnings, r.markdown, true)
     } else {
-        let report = bench::run_bench(&opts)?;
-        println!("{}", bench::markdown(&report));
-        println!("{}", bench::ratios(&report));
-    }
-    println!("wrote {}.md and {}.json in {:.0} s", a.out.display(), a.out.display(), started.elapsed().as_secs_f64());
+        let r = bench::run_bench(&a.options(bar("Table 1")))?;
+        (r.warnings, r.markdown, false)
+    };
+    warn(&warnings);
+    println!("{markdown}");
+    let png = if png { format!(", {}.png", out.display()) } else { String::new() };
+    println!("wrote {0}.md, {0}.json{png} in {1:.0} s", out.display(), started.elapsed().as_secs_f64());
     Ok(())
 }

@@ -244,6 +244,95 @@ pub fn key_error(m: &CanonicalMotion, keys: &[KeyPose]) -> (f64, f64) {
     (mean(posed_sum, posed_n), mean(all_sum, all_n))
 }
 
+/// Key error by body side, metres: as [`key_error`] over the posed joints, split into the left
+/// side's joints (names starting with `l`: collar, arm, hand, leg, foot) and the right side's
+/// (`r`). Returns (left, right), each a mean over (key, joint) pairs; NaN for a side no key poses.
+pub fn key_error_sides(m: &CanonicalMotion, keys: &[KeyPose]) -> (f64, f64) {
+    let side = |prefix: char| -> [bool; NUM_JOINTS] { std::array::from_fn(|j| CANONICAL[j].name.starts_with(prefix)) };
+    let (left, right) = (side('l'), side('r'));
+    let (mut sum, mut n) = ([0.0f64; 2], [0usize; 2]);
+    for key in keys.iter().filter(|k| k.frame < m.len()) {
+        let pose = CanonicalMotion { fps: m.fps, rot: vec![key.rot], root: vec![[0.0; 3]] };
+        let want = root_relative(&pose.world(0).1);
+        let got = root_relative(&m.world(key.frame).1);
+        for j in (0..NUM_JOINTS).filter(|&j| key.posed[j]) {
+            let d = crate::motion::kinematics::norm(crate::motion::kinematics::sub(want[j], got[j]));
+            for (s, mask) in [left, right].iter().enumerate() {
+                if mask[j] {
+                    sum[s] += d;
+                    n[s] += 1;
+                }
+            }
+        }
+    }
+    let mean = |s: f64, n: usize| if n == 0 { f64::NAN } else { s / n as f64 };
+    (mean(sum[0], n[0]), mean(sum[1], n[1]))
+}
+
+// ---------------------------------------------------------------------------------------------
+// Joint motion in the hip's frame
+
+/// Positions of the 18 joints other than the hip in the hip's frame, metres, every frame:
+/// `q_j = R_hipᵀ (p_j − p_hip)` (world translation and the hip's rotation taken out, so only
+/// the body's own motion is left).
+pub fn hip_frame_positions(m: &CanonicalMotion) -> Vec<Vec<Vec3>> {
+    use crate::motion::kinematics::{mat_vec, sub, transpose};
+    (0..m.len())
+        .map(|f| {
+            let (rot, pos) = m.world(f);
+            let inv = transpose(&rot[0]);
+            (1..NUM_JOINTS).map(|j| to_m(mat_vec(&inv, sub(pos[j], pos[0])))).collect()
+        })
+        .collect()
+}
+
+/// Mean joint speed in the hip's frame, m/s: mean over the 18 non-hip joints and frame pairs of
+/// `|| q(f+1) − q(f) || · fps` with `q` from [`hip_frame_positions`]. 0 for clips under 2 frames.
+/// Over-smoothed motion scores below real motion; jittery motion above.
+pub fn local_joint_speed(m: &CanonicalMotion) -> f64 {
+    let q = hip_frame_positions(m);
+    if q.len() < 2 {
+        return 0.0;
+    }
+    let mut sum = 0.0;
+    for f in 0..q.len() - 1 {
+        for j in 0..q[f].len() {
+            sum += crate::motion::kinematics::norm(crate::motion::kinematics::sub(q[f + 1][j], q[f][j]));
+        }
+    }
+    sum * m.fps / ((q.len() - 1) * (NUM_JOINTS - 1)) as f64
+}
+
+/// Values per frame of [`pose_speed_features`]: 18 hip-frame positions (3 each) and 18 speeds.
+pub const POSE_SPEED_DIM: usize = 4 * (NUM_JOINTS - 1);
+
+/// Per-frame pose-speed features for frames f = 1..N: the 18 non-hip joints' hip-frame positions
+/// (metres, [`hip_frame_positions`], 54 values) followed by their speeds in that frame
+/// (`|| q(f) − q(f−1) || · fps`, m/s, 18 values). Empty for clips under 2 frames.
+pub fn pose_speed_features(m: &CanonicalMotion) -> Vec<Vec<f64>> {
+    let q = hip_frame_positions(m);
+    (1..q.len())
+        .map(|f| {
+            let mut row = Vec::with_capacity(POSE_SPEED_DIM);
+            row.extend(q[f].iter().flatten());
+            row.extend(q[f].iter().zip(&q[f - 1]).map(|(a, b)| crate::motion::kinematics::norm(crate::motion::kinematics::sub(*a, *b)) * m.fps));
+            row
+        })
+        .collect()
+}
+
+/// Pose-speed FD: [`frechet_distance`] between the per-frame [`pose_speed_features`] of every
+/// frame of the clips in `a` and of every frame of the clips in `b` (squared metres and m/s;
+/// no learned encoder involved). 0 for identical sets; NaN when either set has no frames.
+pub fn pose_speed_fd(a: &[CanonicalMotion], b: &[CanonicalMotion]) -> f64 {
+    let pool = |x: &[CanonicalMotion]| -> Vec<Vec<f64>> { x.iter().flat_map(pose_speed_features).collect() };
+    let (pa, pb) = (pool(a), pool(b));
+    if pa.is_empty() || pb.is_empty() {
+        return f64::NAN;
+    }
+    frechet_distance(&pa, &pb)
+}
+
 // ---------------------------------------------------------------------------------------------
 // Fréchet distance
 
@@ -416,4 +505,103 @@ pub fn bootstrap_fid(gen: &[Vec<f64>], real: &[Vec<f64>], reps: usize, seed: u64
         })
         .collect();
     FidEstimate { fid, lo: percentile(&fids, 2.5), hi: percentile(&fids, 97.5) }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::motion::kinematics::{axis_rotation, IDENTITY};
+
+    const FPS: f64 = 20.0;
+
+    /// The hip walks forward and turns while the left arm swings up and down (about z) by `amp` degrees.
+    fn swinging(frames: usize, amp: f64, phase: f64) -> CanonicalMotion {
+        let arm = index_of("lShldr").unwrap();
+        let mut rot = Vec::new();
+        let mut root = Vec::new();
+        for f in 0..frames {
+            let t = f as f64 / FPS;
+            let mut r = [IDENTITY; NUM_JOINTS];
+            r[0] = axis_rotation(1, 40.0 * t);
+            r[arm] = axis_rotation(2, amp * (6.0 * t + phase).sin());
+            rot.push(r);
+            root.push([100.0 * t, 85.0, 30.0 * t]);
+        }
+        CanonicalMotion { fps: FPS, rot, root }
+    }
+
+    #[test]
+    fn hip_frame_takes_out_the_root_and_its_turn() {
+        // Rest pose, hip moving and turning: nothing moves in the hip's frame.
+        let mut m = swinging(30, 0.0, 0.0);
+        assert!(local_joint_speed(&m) < 1e-9, "{}", local_joint_speed(&m));
+        let q = hip_frame_positions(&m);
+        assert_eq!((q.len(), q[0].len()), (30, NUM_JOINTS - 1));
+        // The rest pose in the hip's frame is the rest offsets (metres).
+        let abdomen = index_of("abdomen").unwrap();
+        for k in 0..3 {
+            assert!((q[7][abdomen - 1][k] - CANONICAL[abdomen].offset[k] * 0.01).abs() < 1e-9);
+        }
+        // A swinging arm moves; the same swing on a still hip moves at the same speed.
+        m = swinging(30, 40.0, 0.3);
+        let moving = local_joint_speed(&m);
+        assert!(moving > 0.05, "{moving}");
+        for r in &mut m.root {
+            *r = [0.0, 85.0, 0.0];
+        }
+        for (f, r) in m.rot.iter_mut().enumerate() {
+            r[0] = axis_rotation(1, 3.0 * f as f64);
+        }
+        assert!((local_joint_speed(&m) - moving).abs() < 1e-9);
+        assert_eq!(local_joint_speed(&swinging(1, 40.0, 0.0)), 0.0);
+    }
+
+    #[test]
+    fn pose_speed_fd_is_zero_for_identical_sets_and_positive_otherwise() {
+        let a: Vec<CanonicalMotion> = (0..4).map(|i| swinging(40, 30.0 + 5.0 * i as f64, i as f64)).collect();
+        let feats = pose_speed_features(&a[0]);
+        assert_eq!((feats.len(), feats[0].len()), (39, POSE_SPEED_DIM));
+        let same = pose_speed_fd(&a, &a.clone());
+        assert!(same.abs() < 1e-6, "identical sets: {same}");
+        let slower: Vec<CanonicalMotion> = (0..4).map(|i| swinging(40, 10.0 + 5.0 * i as f64, i as f64)).collect();
+        let d = pose_speed_fd(&a, &slower);
+        assert!(d > 1e-3, "different sets: {d}");
+        // Symmetric, and larger for a larger difference.
+        assert!((pose_speed_fd(&slower, &a) - d).abs() < 1e-6 * d.max(1.0));
+        let still: Vec<CanonicalMotion> = (0..4).map(|i| swinging(40, 0.5, i as f64)).collect();
+        assert!(pose_speed_fd(&a, &still) > d);
+        assert!(pose_speed_fd(&a, &[]).is_nan());
+    }
+
+    #[test]
+    fn key_error_sides_split_the_posed_joints() {
+        let m = CanonicalMotion { fps: FPS, rot: vec![[IDENTITY; NUM_JOINTS]; 5], root: vec![[0.0, 85.0, 0.0]; 5] };
+        let j = |n: &str| index_of(n).unwrap();
+        // The key swings the left shoulder 90° and the right one 30°; the output stays at rest.
+        let mut rot = [IDENTITY; NUM_JOINTS];
+        rot[j("lShldr")] = axis_rotation(2, 90.0);
+        rot[j("rShldr")] = axis_rotation(2, 30.0);
+        let mut posed = [false; NUM_JOINTS];
+        for n in ["hip", "lShldr", "lForeArm", "rShldr", "rForeArm"] {
+            posed[j(n)] = true;
+        }
+        let key = KeyPose { frame: 2, rot, posed };
+        let (left, right) = key_error_sides(&m, std::slice::from_ref(&key));
+        // A shoulder's own position does not move with its rotation; the forearm's does, by the
+        // chord 2 r sin(angle / 2), r the offset's distance from the z axis it turns about.
+        let o = CANONICAL[j("lForeArm")].offset;
+        let arm = o[0].hypot(o[1]) * 0.01;
+        let chord = |deg: f64| 2.0 * arm * (deg.to_radians() / 2.0).sin();
+        assert!((left - chord(90.0) / 2.0).abs() < 1e-9, "{left}");
+        assert!((right - chord(30.0) / 2.0).abs() < 1e-9, "{right}");
+        // Both sides pose two joints, the hip has no error: the sides average to the posed KE.
+        let (ke, _) = key_error(&m, std::slice::from_ref(&key));
+        assert!(((left + right) * 2.0 / 5.0 - ke).abs() < 1e-9, "{left} {right} {ke}");
+        // A key posing only the left thigh has no right side.
+        let mut only_left = KeyPose { frame: 1, rot: [IDENTITY; NUM_JOINTS], posed: [false; NUM_JOINTS] };
+        only_left.posed[j("lThigh")] = true;
+        let (l, r) = key_error_sides(&m, &[only_left]);
+        assert!(l.abs() < 1e-12, "{l}");
+        assert!(r.is_nan());
+    }
 }

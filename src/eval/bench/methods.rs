@@ -1,0 +1,55 @@
+//! The methods of Table 1 (Goel et al., sec. 4.2 "Baselines"). Owns: the table's model rows and
+//! their labels ([`table_methods`]), and picking some of them by label or name ([`select_methods`]).
+//! The interpolated keys a user compares against are in [`super::interpolate`].
+
+use anyhow::{bail, Result};
+
+use crate::detail;
+use crate::model::refine::MethodParams;
+use crate::motion::features::MODEL_FPS;
+
+/// Soft-mask half width of the table's soft-mask rows: 0.5 s.
+pub const SOFTMASK_WIDTH_FRAMES: f32 = 0.5 * MODEL_FPS as f32;
+
+/// A method row: label, method and the uniform tolerance c (None: 1).
+pub type BenchMethod = (String, MethodParams, Option<f32>);
+
+/// The rows of the paper's Table 1, labelled with [`detail::method_label`].
+pub fn table_methods() -> Vec<BenchMethod> {
+    let row = |m: MethodParams, c: Option<f32>| (detail::method_label(&m, c), m, c);
+    vec![
+        row(MethodParams::Refine { running: false }, Some(0.85)),
+        row(MethodParams::Refine { running: false }, Some(0.5)),
+        row(MethodParams::NoTolerance, None),
+        row(MethodParams::Blend, Some(0.85)),
+        row(MethodParams::Blend, Some(0.5)),
+        row(MethodParams::SoftMask { width_frames: SOFTMASK_WIDTH_FRAMES }, Some(0.85)),
+        row(MethodParams::SoftMask { width_frames: SOFTMASK_WIDTH_FRAMES }, Some(0.5)),
+        row(MethodParams::Guidance { w: 1.0 }, None),
+        row(MethodParams::Guidance { w: 5.0 }, None),
+        row(MethodParams::Inbetween, None),
+    ]
+}
+
+/// The methods whose label or method name is in `filter` (case-insensitive, entries may also be
+/// comma-separated lists; e.g. `refine c=0.5`, `softmask`, `no-tolerance`), in table order; all
+/// of them for `None`.
+/// Unknown entries are an error listing the labels.
+pub fn select_methods(all: Vec<BenchMethod>, filter: Option<&[String]>) -> Result<Vec<BenchMethod>> {
+    let Some(filter) = filter else {
+        return Ok(all);
+    };
+    let norm = |s: &str| s.trim().to_lowercase();
+    let wanted: Vec<String> = filter.iter().flat_map(|s| s.split(',')).map(norm).filter(|s| !s.is_empty()).collect();
+    for w in &wanted {
+        if !all.iter().any(|(l, m, _)| norm(l) == *w || m.name() == w) {
+            let labels: Vec<&str> = all.iter().map(|(l, _, _)| l.as_str()).collect();
+            bail!("no benchmark method {w:?}; choose from: {} (or a method name)", labels.join(", "));
+        }
+    }
+    let out: Vec<BenchMethod> = all.into_iter().filter(|(l, m, _)| wanted.iter().any(|w| norm(l) == *w || m.name() == w)).collect();
+    if out.is_empty() {
+        bail!("the method filter selects no method");
+    }
+    Ok(out)
+}
