@@ -391,7 +391,7 @@ fn a_restart_processes_exactly_what_is_missing_or_stale() {
         jobs: 2,
         ..once.clone()
     });
-    d.wait();
+    d.wait().unwrap();
     assert!(
         d.jobs()
             .iter()
@@ -403,7 +403,7 @@ fn a_restart_processes_exactly_what_is_missing_or_stale() {
 
     // Restarted with nothing changed: zero runs.
     let (mut d, _ev) = start(once.clone());
-    d.wait();
+    d.wait().unwrap();
     assert_eq!(d.jobs().len(), 3);
     assert!(
         d.jobs()
@@ -418,7 +418,7 @@ fn a_restart_processes_exactly_what_is_missing_or_stale() {
     std::fs::remove_file(s.out("sub/jump.report.json")).unwrap();
     std::fs::remove_file(s.out("sub/deeper/turn.bvh")).unwrap();
     let (mut d, _ev) = start(once);
-    d.wait();
+    d.wait().unwrap();
     let ran: Vec<String> = d
         .jobs()
         .iter()

@@ -88,7 +88,7 @@ pub fn run(a: &WatchArgs) -> Result<()> {
         // The dashboard plugs in here (it gets the daemon and its events).
         Frontend::Dashboard => unblock::tui::run(&daemon, events)?,
     }
-    daemon.wait();
+    daemon.wait()?;
     let jobs = daemon.jobs();
     let failed: Vec<_> = jobs
         .iter()
@@ -323,7 +323,7 @@ fn bench_in(a: &WatchBenchArgs, scratch: &Path, bvh: &str, sidecar: Option<&[u8]
         .filter(|j| j.state == JobState::Unchanged)
         .count();
     let runs: u32 = jobs.iter().map(|j| j.runs).sum();
-    d.shutdown();
+    d.shutdown()?;
     println!(
         "start-up scan of {} done files: {:.3} s to decide (start {:.3} s, walk {:.3} s, hash and compare {:.3} s); {unchanged} unchanged, {runs} runs",
         a.files,

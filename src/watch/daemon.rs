@@ -59,10 +59,13 @@ pub enum WatchError {
     #[error("{}: not a blocking file of {}", path.display(), dir.display())]
     NotAnInput { path: PathBuf, dir: PathBuf },
     #[error(transparent)]
-    Request(DetailError),
+    Request(Box<DetailError>),
     /// The daemon has stopped; commands go nowhere.
     #[error("the watch daemon has stopped")]
     Stopped,
+    /// The coordinator thread panicked.
+    #[error("the watch daemon crashed: {0}")]
+    Crashed(String),
 }
 
 /// What the coordinator hears.
@@ -103,7 +106,9 @@ impl Control {
     /// if nothing changed; the job keeps `request` for its later saves. `path`: absolute, or
     /// relative to the watched folder; a sidecar stands for its BVH.
     pub fn rerun(&self, path: &Path, request: DetailRequest) -> Result<(), WatchError> {
-        request.validate().map_err(WatchError::Request)?;
+        request
+            .validate()
+            .map_err(|e| WatchError::Request(Box::new(e)))?;
         let key = self.resolve(path)?;
         self.tx
             .send(Msg::Cmd(Command::Rerun { key, request }))
@@ -312,22 +317,24 @@ impl Daemon {
 
     /// Blocks until the daemon stops: with `once`, when everything is processed; else after a
     /// [`Control::shutdown`].
-    pub fn wait(&mut self) {
-        if let Some(h) = self.coordinator.take() {
-            let _ = h.join();
+    /// Fails only if the coordinator panicked (a bug; the output folder is unlocked either way).
+    pub fn wait(&mut self) -> Result<(), WatchError> {
+        match self.coordinator.take().map(JoinHandle::join) {
+            Some(Err(p)) => Err(WatchError::Crashed(crate::watch::worker::panic_text(&p))),
+            _ => Ok(()),
         }
     }
 
     /// Cancels running jobs and waits for the daemon to stop (the output folder is unlocked).
-    pub fn shutdown(&mut self) {
+    pub fn shutdown(&mut self) -> Result<(), WatchError> {
         self.control.shutdown();
-        self.wait();
+        self.wait()
     }
 }
 
 impl Drop for Daemon {
     fn drop(&mut self) {
-        self.shutdown();
+        let _ = self.shutdown();
     }
 }
 

@@ -1,11 +1,11 @@
 //! Owns: the watch-folder daemon: a folder of blocking files (`*.bvh` and their `*.toml`
 //! sidecars) kept detailed into an output folder as the animator saves them.
 //!
-//! A save is read only once the file has been still for a quiet period ([`scan`]), hashed with
+//! A save is read only once the file has been still for a quiet period (`scan`), hashed with
 //! its sidecar, the model and the options, and detailed on a worker thread unless the output
-//! folder already holds a report of that hash ([`output`]). A newer save cancels the run of an
-//! older one through the [`Progress`](crate::model::Progress) callback ([`daemon`]). Clients (the
-//! headless logger, the dashboard) read [`Event`]s and pull [`JobSnapshot`]s ([`job`]), and send
+//! folder already holds a report of that hash (`output`). A newer save cancels the run of an
+//! older one through the [`Progress`](crate::model::Progress) callback (`daemon`). Clients (the
+//! headless logger, the dashboard) read [`Event`]s and pull [`JobSnapshot`]s (`job`), and send
 //! commands through a [`Control`].
 //!
 //! Threads: the file-system watcher (notify's own thread) and every client only send messages
