@@ -25,6 +25,8 @@ enum Command {
     TrainEncoder(cli::train::TrainEncoderArgs),
     Bench(cli::bench::BenchArgs),
     Dataset(cli::train::DatasetArgs),
+    Watch(cli::watch::WatchArgs),
+    WatchBench(cli::watch::WatchBenchArgs),
 }
 
 fn main() -> ExitCode {
@@ -49,6 +51,8 @@ fn main() -> ExitCode {
         Command::TrainEncoder(a) => cli::train::train_encoder(a),
         Command::Bench(a) => cli::bench::run(a),
         Command::Dataset(a) => cli::train::dataset(a),
+        Command::Watch(a) => cli::watch::run(a),
+        Command::WatchBench(a) => cli::watch::bench(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -7,3 +7,4 @@ pub mod inspect;
 pub mod progress;
 pub mod sample;
 pub mod train;
+pub mod watch;
