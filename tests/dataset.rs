@@ -561,3 +561,24 @@ fn missing_data_folder_is_an_error() {
     let e = MocapDataset::load(&dir.path().join("nope"), dir.path()).err().expect("loading a missing folder fails");
     assert!(e.to_string().contains("nope") && e.to_string().contains("UNBLOCK_MOCAP"), "{e}");
 }
+
+#[test]
+fn every_rig_stands_on_the_canonical_floor() {
+    // Feet on the floor, rig by rig: the floor height (the 5th percentile of the lowest foot
+    // point) of each take, median over a folder's takes, at 0 (the loader puts it there), and
+    // no take far off it.
+    let Some(ds) = dataset() else { return };
+    let mut by_folder: BTreeMap<String, Vec<f64>> = BTreeMap::new();
+    for t in &ds.takes {
+        let folder = t.id.split('/').next().unwrap().to_string();
+        let m = features::from_features(&t.features, MODEL_FPS, [0.0, 0.0]);
+        by_folder.entry(folder).or_default().push(unblock::motion::metrics::floor_height(&m));
+    }
+    for (folder, mut floors) in by_folder {
+        floors.sort_by(|a, b| a.total_cmp(b));
+        let median = floors[floors.len() / 2];
+        eprintln!("{folder}: median floor {:.1} cm over {} takes", median * 100.0, floors.len());
+        assert!((-0.01..=0.01).contains(&median), "{folder}: median floor at {:.1} cm", median * 100.0);
+        assert!(floors.iter().all(|f| f.abs() < 0.05), "{folder}: a take's floor is off: {:?}", floors.iter().map(|f| (f * 100.0).round()).collect::<Vec<_>>());
+    }
+}

@@ -93,8 +93,13 @@ pub struct RigMapping {
     /// File world -> canonical world.
     pub world_to_canonical: Mat3,
     align: [Mat3; NUM_JOINTS],
-    /// Canonical centimetres per source unit along the legs.
+    /// Canonical centimetres per source unit along the legs (planar root motion).
     pub leg_scale: f64,
+    /// Canonical centimetres per source unit vertically: hip-to-sole height of the canonical
+    /// body over the rig's, so that feet on the rig's floor are on the canonical floor (a rig
+    /// with higher ankles than the canonical body's would float by the difference under
+    /// `leg_scale`).
+    pub height_scale: f64,
     /// Detected (or overridden) centimetres per file unit, from leg length.
     pub cm_per_unit: f64,
     pub up_axis: char,
@@ -106,6 +111,28 @@ fn bone_dir_canonical(c: usize) -> Option<Vec3> {
         Some(ch) => Some(CANONICAL[ch].offset),
         None => CANONICAL[c].end_site.filter(|_| CANONICAL[c].name.ends_with("Foot")),
     }
+}
+
+/// Height of the canonical hip above its lowest foot point (the sole) at rest.
+fn canonical_sole_height() -> f64 {
+    let rest = CanonicalMotion { fps: 1.0, rot: vec![[IDENTITY; NUM_JOINTS]], root: vec![[0.0; 3]] };
+    -rest.world_points(0).iter().map(|p| p[1]).fold(f64::INFINITY, f64::min)
+}
+
+/// The lowest point of either foot (ankle, its descendants, End Sites) along `up`, in a pose.
+fn lowest_foot_point(bvh: &Bvh, map: &JointMap, w: &PoseWorld, up: Vec3) -> f64 {
+    let mut lowest = f64::INFINITY;
+    for foot in ["lFoot", "rFoot"] {
+        let mut stack = vec![src(map, foot)];
+        while let Some(j) = stack.pop() {
+            lowest = lowest.min(dot(w.pos[j], up));
+            if let Some(e) = bvh.joints[j].end_site {
+                lowest = lowest.min(dot(crate::motion::kinematics::add(w.pos[j], mat_vec(&w.rot[j], e)), up));
+            }
+            stack.extend(bvh.children(j));
+        }
+    }
+    lowest
 }
 
 /// Human leg (hip joint to ankle) is ~82 cm on the canonical body.
@@ -362,6 +389,9 @@ impl RigMapping {
             bail!("{}: the rig's legs have zero length", file.display());
         }
         let leg_scale = canonical_leg_length() / leg_src;
+        let up_file = w[1];
+        let sole_src = dot(bw.pos[src(&map, "hip")], up_file) - lowest_foot_point(bind_bvh, &map, &bw, up_file);
+        let height_scale = if sole_src > 0.2 * leg_src { canonical_sole_height() / sole_src } else { leg_scale };
         let cm_per_unit = overrides.cm_per_unit.unwrap_or_else(|| guess_cm_per_unit(leg_src));
 
         let mut align = [IDENTITY; NUM_JOINTS];
@@ -382,7 +412,13 @@ impl RigMapping {
                 }
             }
         }
-        Ok(RigMapping { map, bind_world: bw.rot, bind_local: bind_local_rot, world_to_canonical: w, align, leg_scale, cm_per_unit, up_axis, bind_description })
+        Ok(RigMapping { map, bind_world: bw.rot, bind_local: bind_local_rot, world_to_canonical: w, align, leg_scale, height_scale, cm_per_unit, up_axis, bind_description })
+    }
+
+    /// Source units (in canonical axes) to canonical centimetres, or back with `inverse`.
+    fn scale_root(&self, p: Vec3, inverse: bool) -> Vec3 {
+        let (k, kv) = if inverse { (1.0 / self.leg_scale, 1.0 / self.height_scale) } else { (self.leg_scale, self.height_scale) };
+        [p[0] * k, p[1] * kv, p[2] * k]
     }
 
     /// Source joints whose rotation makes up canonical joint `c`: its own joint and the unmapped
@@ -428,7 +464,7 @@ impl RigMapping {
             local[c] = mat_mul(&transpose(&parent_world), &world[c]);
         }
         let hip = self.map.source[0].unwrap();
-        let root = crate::motion::kinematics::scale(mat_vec(w, pw.pos[hip]), self.leg_scale);
+        let root = self.scale_root(mat_vec(w, pw.pos[hip]), false);
         (local, root)
     }
 
@@ -467,7 +503,7 @@ impl RigMapping {
                 world.push(mat_mul(&parent_world, &rots[j]));
             }
             // Place the hip: through its own position channels, else by moving the file's root.
-            let target_hip = mat_vec(&wt, crate::motion::kinematics::scale(motion.root[f], 1.0 / self.leg_scale));
+            let target_hip = mat_vec(&wt, self.scale_root(motion.root[f], true));
             let (_, pos) = forward_kinematics(&parents, &rots, &trans);
             let shift = sub(target_hip, pos[hip]);
             let movable = if carry.joints[hip].channels.iter().any(|c| !c.is_rotation()) {

@@ -31,7 +31,7 @@ const TEST_STRIDE: usize = 30;
 /// Smallest standard deviation used for normalisation (metres or 6D units).
 const STD_FLOOR: f32 = 0.02;
 /// Bump when the cached content's meaning changes.
-const CACHE_VERSION: u32 = 2;
+const CACHE_VERSION: u32 = 4;
 
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -199,6 +199,14 @@ pub fn load_take(data_dir: &Path, rel: &str, manifest: &Manifest, bind_cache: &m
     }
     if motion.is_empty() {
         return Ok(None);
+    }
+    // Floors differ by capture (CMU's sits 3-10 cm off y = 0 after retargeting): put every
+    // take's floor at 0, as detailing puts the blocking's floor there.
+    let floor_cm = crate::motion::metrics::floor_height(&motion) * 100.0;
+    if floor_cm.is_finite() {
+        for r in &mut motion.root {
+            r[1] -= floor_cm;
+        }
     }
     let resampled = features::resample(&motion, MODEL_FPS);
     Ok(Some(features::to_features(&resampled, Some([0.0, 0.0])).0))
