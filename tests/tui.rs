@@ -289,7 +289,15 @@ fn progress_events_move_the_gauge_and_events_fill_the_log() {
         "{text}"
     );
     assert!(text.contains("warning: watcher: overflow"), "{text}");
+    // The loop ticks fast only while something runs, else when an age label would change.
     assert!(app.busy());
+    assert_eq!(app.next_tick(), Duration::from_millis(250));
+    let mut idle = App::new("/shots", "/shots/detailed", NOW);
+    idle.set_jobs(every_state(tmp.path()).into_iter().skip(4).collect());
+    assert!(!idle.busy());
+    assert_eq!(idle.next_tick(), Duration::from_secs(30));
+    idle.tick(NOW - 200.0);
+    assert_eq!(idle.next_tick(), Duration::from_secs(1));
 }
 
 #[test]
@@ -443,7 +451,11 @@ fn keys_map_to_actions_and_commands() {
     app.on_action(key('m'));
     app.on_action(key('m'));
     assert_eq!(app.rerun_method(1), Some(Method::Blend));
-    assert!(screen(&render(&app, 100, 30)).contains("refine → blend"));
+    let text = screen(&render(&app, 100, 30));
+    assert!(
+        text.contains("→ blend") && text.contains("r runs blend"),
+        "{text}"
+    );
     match app.on_action(key('r')) {
         Some(Command::Rerun { input, request }) => {
             assert_eq!(input, tmp.path().join("kick.bvh"));
@@ -451,6 +463,7 @@ fn keys_map_to_actions_and_commands() {
         }
         other => panic!("{other:?}"),
     }
+    assert_eq!(app.rerun_method(1), None, "sent with the re-run");
     // o prints the output path in the log.
     app.on_action(key('o'));
     let out = tmp.path().join("kick.bvh").display().to_string();

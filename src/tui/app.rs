@@ -362,10 +362,12 @@ impl App {
     }
 
     fn rerun(&mut self) -> Option<Command> {
+        // The chosen method goes into the job's request, which the daemon keeps for later saves.
+        let chosen = self.rerun_method.remove(&self.selected?);
         let j = self.selected_job()?;
         let mut request = j.request.clone();
-        if let Some(m) = self.rerun_method.get(&j.id) {
-            request.method = Some(*m);
+        if let Some(m) = chosen {
+            request.method = Some(m);
         }
         let method = request.method.or(j.method).unwrap_or_default();
         let (input, text) = (

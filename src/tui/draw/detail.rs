@@ -30,7 +30,7 @@ pub(super) fn draw(app: &App, frame: &mut Frame, area: Rect) {
         );
         return;
     };
-    let block = pane(title(app, j));
+    let block = pane(title(app, j, area.width));
     let inner = block.inner(area);
     frame.render_widget(block, area);
     if j.state == JobState::Failed {
@@ -89,41 +89,45 @@ pub(super) fn draw(app: &App, frame: &mut Frame, area: Rect) {
     }
 }
 
-fn title<'a>(app: &App, j: &'a JobSnapshot) -> Line<'a> {
+/// The pane's title: file, state, method, time, clip length, and what is pending (the clip
+/// length left out when it does not fit in `width`).
+fn title<'a>(app: &App, j: &'a JobSnapshot, width: u16) -> Line<'a> {
     let (symbol, word, style) = state_look(j.state);
     let mut spans = vec![
         Span::raw(format!(" {} ", j.file.display())).bold(),
         Span::styled(format!("{symbol} {word}"), style),
     ];
-    if let Some(l) = j
-        .method_label
-        .as_ref()
-        .map(String::as_str)
-        .or(j.method.map(|m| m.name()))
-    {
+    if let Some(l) = j.method_label.as_deref().or(j.method.map(|m| m.name())) {
         spans.push(Span::raw(format!(" · {l}")));
     }
     if let Some(s) = j.duration_s {
         spans.push(Span::raw(format!(" · {s:.2} s")));
     }
-    if let Some(r) = &j.report {
-        spans.push(Span::raw(format!(" · {} frames at {} fps", r.frames, r.fps)).fg(Color::Gray));
-    }
+    let length = j
+        .report
+        .as_ref()
+        .map(|r| Span::raw(format!(" · {} frames @ {} fps", r.frames, r.fps)).fg(Color::Gray));
+    let mut pending = Vec::new();
     if let Some(m) = app.rerun_method(j.id) {
-        spans.push(Span::raw(format!(" · next re-run: {m}")).fg(Color::Yellow));
+        pending.push(Span::raw(format!(" · r runs {m}")).fg(Color::Yellow));
     }
     if let Some(e) = app.edits(j.id) {
-        spans.push(
+        let n = e.len();
+        pending.push(
             Span::raw(format!(
-                " · {} unsaved edit{} (s saves)",
-                e.len(),
-                if e.len() == 1 { "" } else { "s" }
+                " · {n} unsaved edit{}",
+                if n == 1 { "" } else { "s" }
             ))
             .fg(Color::Yellow)
             .bold(),
         );
     }
-    spans.push(Span::raw(" "));
+    pending.push(Span::raw(" "));
+    let used: usize = spans.iter().chain(&pending).map(Span::width).sum();
+    if let Some(length) = length.filter(|l| used + l.width() <= width as usize) {
+        spans.push(length);
+    }
+    spans.extend(pending);
     Line::from(spans)
 }
 

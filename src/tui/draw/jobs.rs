@@ -50,12 +50,12 @@ pub(super) fn draw(app: &App, frame: &mut Frame, area: Rect) {
 
 fn row<'a>(app: &App, j: &'a JobSnapshot) -> Row<'a> {
     let (symbol, word, style) = state_look(j.state);
+    // A method chosen for the next re-run shows instead, after an arrow.
     let method = match (app.rerun_method(j.id), &j.method_label, j.method) {
-        (Some(next), Some(l), _) => format!("{l} → {next}"),
-        (Some(next), None, _) => format!("→ {next}"),
-        (None, Some(l), _) => l.clone(),
-        (None, None, Some(m)) => m.to_string(),
-        (None, None, None) => "–".to_string(),
+        (Some(next), _, _) => Line::from(format!("→ {next}")).fg(Color::Yellow),
+        (None, Some(l), _) => Line::from(l.clone()),
+        (None, None, Some(m)) => Line::from(m.to_string()),
+        (None, None, None) => Line::from("–"),
     };
     let time = match (j.state, j.progress) {
         (JobState::Running, Some(p)) => Line::from(gauge(p.done, p.total)).fg(Color::Cyan),
