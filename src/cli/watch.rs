@@ -54,7 +54,7 @@ impl WatchArgs {
 pub enum Frontend {
     /// JSON lines on stdout.
     Headless,
-    /// The terminal dashboard: the hook for `tui`; until it lands it runs [`Frontend::Headless`].
+    /// The terminal dashboard (`unblock::tui`) over the same daemon.
     Dashboard,
 }
 
