@@ -295,9 +295,9 @@ pub fn local_joint_speed(m: &CanonicalMotion) -> f64 {
         return 0.0;
     }
     let mut sum = 0.0;
-    for f in 0..q.len() - 1 {
-        for j in 0..q[f].len() {
-            sum += crate::motion::kinematics::norm(crate::motion::kinematics::sub(q[f + 1][j], q[f][j]));
+    for w in q.windows(2) {
+        for (a, b) in w[0].iter().zip(&w[1]) {
+            sum += crate::motion::kinematics::norm(crate::motion::kinematics::sub(*b, *a));
         }
     }
     sum * m.fps / ((q.len() - 1) * (NUM_JOINTS - 1)) as f64

@@ -110,7 +110,7 @@ fn important_indices() -> Vec<usize> {
 /// [`MIN_KEY_GAP`] + 1 frames), as in the paper's sec. 4.2. Deterministic given the rng state.
 pub fn synthetic_case(clip: &[f32], rng: &mut ChaCha8Rng) -> Case {
     let n = clip.len() / FEATURE_DIM;
-    assert!(n > MIN_KEY_GAP && clip.len() % FEATURE_DIM == 0, "synthetic_case needs a clip of at least {} whole frames", MIN_KEY_GAP + 1);
+    assert!(n > MIN_KEY_GAP && clip.len().is_multiple_of(FEATURE_DIM), "synthetic_case needs a clip of at least {} whole frames", MIN_KEY_GAP + 1);
     // Keys that fit at the minimum gap.
     let fit = (n - 1) / MIN_KEY_GAP + 1;
     let count = rng.gen_range(MIN_KEYS..=MAX_KEYS.min(fit));

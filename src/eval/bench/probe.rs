@@ -117,6 +117,9 @@ pub fn denoiser_probe(prior: &Prior, windows: &[Vec<f32>], opts: &ProbeOptions, 
     denoiser_probe_with(prior, windows, &conds, opts, seed, progress, &mut forward)
 }
 
+/// An x̂₀ predictor: `(x_t [B,F,D], t per item, condition [B,F,D] or None for U) -> x̂₀ [B,F,D]`.
+pub type Denoise<'a> = dyn FnMut(&Tensor, &[usize], Option<&Tensor>) -> Result<Tensor> + 'a;
+
 /// The probe with any x̂₀ predictor `denoise(x_t [B,F,D], t per item, condition [B,F,D] or None
 /// for U) -> x̂₀ [B,F,D]`, all normalised with the prior's normaliser; `conds` are raw
 /// conditions, one per window. The prior gives the schedule and the normaliser.
@@ -127,7 +130,7 @@ pub fn denoiser_probe_with(
     opts: &ProbeOptions,
     seed: u64,
     progress: &BenchProgress,
-    denoise: &mut dyn FnMut(&Tensor, &[usize], Option<&Tensor>) -> Result<Tensor>,
+    denoise: &mut Denoise,
 ) -> Result<ProbeReport> {
     let n = windows.len();
     if n == 0 || conds.len() != n {

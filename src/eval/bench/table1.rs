@@ -149,7 +149,7 @@ pub fn run_bench(opts: &BenchOptions) -> Result<BenchReport> {
             let ds = match loaded {
                 Ok(ds) => Some(ds),
                 Err(e) => {
-                    warnings.push(format!("no training windows for the FID floor ({e:#}); the floor is left out"));
+                    warnings.push(format!("cannot load the training windows ({e:#})"));
                     None
                 }
             };
@@ -549,7 +549,7 @@ fn targets_of(v: &View) -> String {
     for (name, get) in quality {
         let baselines = baselines.clone();
         lines.push((
-            format!("beats every baseline on {name}"),
+            format!("beats no-tolerance and every baseline on {name}"),
             Box::new(move |x: &BenchRow| {
                 if baselines.is_empty() {
                     return "n/a (no baseline)".into();
