@@ -1489,6 +1489,11 @@ fn main() {
             std::fs::remove_file(&path).expect("remove an old file");
         }
     }
+    // The bytes are the case (CR, CRLF, a byte-order mark): no line-ending conversion on checkout.
+    write(
+        ".gitattributes",
+        b"# Written by examples/make_wild.rs: line endings are test cases.\n* -text\n",
+    );
     names();
     quirks();
     positions();

@@ -583,6 +583,9 @@ fn every_file_has_a_case() {
     let mut uncovered = Vec::new();
     for entry in std::fs::read_dir(&dir).expect("tests/data/wild") {
         let name = entry.unwrap().file_name().to_string_lossy().into_owned();
+        if name == ".gitattributes" {
+            continue; // keeps git from converting the line endings the cases are about
+        }
         let bvh = match name.strip_suffix(".toml") {
             Some(stem) => format!("{stem}.bvh"),
             None => name.clone(),
