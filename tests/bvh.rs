@@ -1,10 +1,12 @@
-//! BVH reading and writing: real-file round trips, line endings, line-numbered errors, the writer.
+//! BVH reading and writing: real-file round trips (and the same hierarchy as `bvh_anim` reads),
+//! line endings and encodings, what other tools write that we must read, line-numbered refusals,
+//! warnings, the writer. Fuzzing lives in tests/bvh_fuzz.rs; each bug it finds has a test here.
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use unblock::atomic::write as write_atomic;
-use unblock::bvh::{Bvh, Channel};
+use unblock::motion::bvh::{Bvh, BvhError, Channel};
 
 // ---------------------------------------------------------------------------------------------
 // helpers
@@ -163,8 +165,8 @@ fn check_round_trip(path: &Path) -> Result<usize, String> {
     for (f, row) in raw.motion.iter().enumerate() {
         let (ra, rb) = (a.frame(f), b.frame(f));
         for c in 0..first {
-            // Round trip: within 1e-4. Against the file's text: the parser stores f32 (see
-            // `motion_values_keep_f64_precision`), so allow f32 rounding on large values.
+            // Round trip: within 1e-4 (6 decimals written). Against the file's text: f64 values,
+            // so only the last-digit rounding of very large values.
             let text_tol = 1e-4f64.max(1e-7 * row[c].abs());
             if (rb[c] - ra[c]).abs() > 1e-4 || (ra[c] - row[c]).abs() > text_tol {
                 return Err(format!("{p}: frame {f} channel {c}: text {} parsed {} round trip {}", row[c], ra[c], rb[c]));
@@ -174,8 +176,13 @@ fn check_round_trip(path: &Path) -> Result<usize, String> {
     Ok(raw.frames)
 }
 
-fn parse_str(text: &str, name: &str) -> Result<Bvh, unblock::bvh::BvhError> {
+fn parse_str(text: &str, name: &str) -> Result<Bvh, BvhError> {
     Bvh::parse(text.as_bytes(), Path::new(name))
+}
+
+/// Parses, failing the test with the error, and returns the warnings too.
+fn parse_warn(text: &str, name: &str) -> (Bvh, Vec<String>) {
+    Bvh::parse_with_warnings(text.as_bytes(), Path::new(name)).unwrap_or_else(|e| panic!("{name}: {e}"))
 }
 
 /// A small valid file: root with 6 channels, two joints, an End Site, 3 frames (lines 16-18).
@@ -205,14 +212,19 @@ Frame Time: 0.0333333
 // 17 Frames, 18 Frame Time, 19-21 frames 0-2.
 
 fn expect_error(text: &str, name: &str, line: usize, words: &[&str]) {
-    let result = std::panic::catch_unwind(|| parse_str(text, name));
+    expect_error_bytes(text.as_bytes(), name, line, words);
+}
+
+/// The error must be `name:line: ...`, mention each of `words` (any case) and not be a panic.
+fn expect_error_bytes(bytes: &[u8], name: &str, line: usize, words: &[&str]) {
+    let result = std::panic::catch_unwind(|| Bvh::parse(bytes, Path::new(name)));
     let result = result.unwrap_or_else(|_| panic!("parsing {name} panicked"));
     let err = match result {
         Ok(_) => panic!("{name}: parsed without error"),
         Err(e) => e.to_string(),
     };
-    let tag = format!("{name}:{line}:");
-    assert!(err.contains(&tag), "{name}: error should contain '{tag}', got: {err}");
+    let tag = format!("{name}:{line}: ");
+    assert!(err.starts_with(&tag), "{name}: error should start with '{tag}', got: {err}");
     for w in words {
         assert!(err.to_lowercase().contains(&w.to_lowercase()), "{name}: error should mention '{w}', got: {err}");
     }
@@ -321,13 +333,20 @@ fn truncated_mid_hierarchy_names_the_last_line() {
 }
 
 #[test]
-
 fn truncated_mid_hierarchy_with_final_newline_names_the_last_line() {
     // The same file cut after the newline of line 9: it has 9 lines, the error is on line 9
     // (there is no line 10 in an editor).
     let cut = &SMALL[..SMALL.find("\t\tEnd Site").unwrap()];
     assert_eq!(cut.lines().count(), 9);
     expect_error(cut, "cut_hierarchy_nl.bvh", 9, &["MOTION"]);
+}
+
+#[test]
+fn cut_after_a_joint_name_says_truncated_once() {
+    // The file ends on "\tJOINT Sp" with no newline: the reader was waiting for '{'.
+    let cut = &SMALL[..SMALL.find("Spine").unwrap() + 2];
+    let err = parse_str(cut, "cut_name.bvh").unwrap_err().to_string();
+    assert_eq!(err, "cut_name.bvh:6: no MOTION section: the file ends inside joint 'Sp' (file truncated?)");
 }
 
 #[test]
@@ -372,8 +391,9 @@ fn empty_motion_is_an_error() {
 
 #[test]
 fn wrong_frames_count_is_an_error() {
-    expect_error(&replace_line(SMALL, 17, "Frames: 4"), "too_few.bvh", 21, &["Frames: 4", "3 frame lines"]);
-    expect_error(&replace_line(SMALL, 17, "Frames: 2"), "too_many.bvh", 21, &["Frames: 2", "3 frame lines"]);
+    expect_error(&replace_line(SMALL, 17, "Frames: 4"), "too_few.bvh", 21, &["Frames: 4", "3 frame lines", "truncated"]);
+    // One frame line too many is a warning (`one_extra_frame_line_is_a_warning`); two is an error.
+    expect_error(&replace_line(SMALL, 17, "Frames: 1"), "too_many.bvh", 21, &["Frames: 1", "3 frame lines"]);
     expect_error(&replace_line(SMALL, 17, "Frames: many"), "frames_word.bvh", 17, &["Frames"]);
 }
 
@@ -432,11 +452,10 @@ fn two_rotation_channels_are_an_error() {
 }
 
 #[test]
-fn hierarchy_errors_found_by_bvh_anim_have_the_right_line() {
-    // A malformed OFFSET is not checked by the pre-scan; the error comes from bvh_anim and its
-    // 0-based line must be shifted to 1-based.
-    expect_error(&replace_line(SMALL, 8, "\t\tOFFSET 0 ten 0"), "bad_offset.bvh", 8, &[]);
-    expect_error(&replace_line(SMALL, 9, "\t\tCHANNELS 3 Zrotation Xrotation Wrotation"), "bad_channel.bvh", 9, &[]);
+fn malformed_offset_and_unknown_channel_name_the_line() {
+    expect_error(&replace_line(SMALL, 8, "\t\tOFFSET 0 ten 0"), "bad_offset.bvh", 8, &["OFFSET", "'ten'", "not a number"]);
+    expect_error(&replace_line(SMALL, 8, "\t\tOFFSET 0 10"), "short_offset.bvh", 8, &["OFFSET", "2 values"]);
+    expect_error(&replace_line(SMALL, 9, "\t\tCHANNELS 3 Zrotation Xrotation Wrotation"), "bad_channel.bvh", 9, &["unknown channel", "'Wrotation'"]);
 }
 
 #[test]
@@ -599,7 +618,6 @@ fn write_atomic_replaces_and_leaves_no_temp_file() {
 }
 
 #[test]
-
 fn write_atomic_failure_leaves_no_temp_file() {
     let dir = tempfile::tempdir().unwrap();
     let names = |d: &Path| -> Vec<String> {
@@ -617,7 +635,6 @@ fn write_atomic_failure_leaves_no_temp_file() {
 }
 
 #[test]
-
 fn motion_values_keep_f64_precision() {
     // Unwrapped rotations reach thousands of degrees in real files (cmu-daz-acrnn/salsa/27.bvh
     // has -2056.86, read back as -2056.860107); a 1e-4 round trip needs f64 values.
@@ -630,7 +647,6 @@ fn motion_values_keep_f64_precision() {
 }
 
 #[test]
-
 fn joint_names_with_colons_are_kept() {
     let text = SMALL.replace("ROOT Hips", "ROOT mixamorig:Hips").replace("JOINT Spine", "JOINT mixamorig:Spine");
     let b = parse_str(&text, "mixamo.bvh").unwrap_or_else(|e| panic!("{e}"));
@@ -639,9 +655,541 @@ fn joint_names_with_colons_are_kept() {
 }
 
 #[test]
-
-fn bvh_anim_errors_carry_one_line_number() {
+fn hierarchy_errors_carry_one_line_number() {
     let err = parse_str(&replace_line(SMALL, 8, "\t\tOFFSET 0 ten 0"), "x.bvh").unwrap_err().to_string();
     assert!(err.starts_with("x.bvh:8: "), "{err}");
     assert!(!err.contains(": 7:"), "a second, different line number: {err}");
+}
+
+// ---------------------------------------------------------------------------------------------
+// the same hierarchy as bvh_anim, and parse speed
+
+/// The hierarchy of a file as `bvh_anim` 0.4 reads it, or None where it refuses or panics.
+/// It reads a name up to the first ':' or space; the motion is left out (Frames: 0), as it is
+/// not what is compared.
+fn bvh_anim_hierarchy(header: &str) -> Option<bvh_anim::Bvh> {
+    let hierarchy_only = format!("{header}MOTION\nFrames: 0\nFrame Time: 0.0333333\n");
+    let read = std::panic::catch_unwind(|| bvh_anim::from_bytes(hierarchy_only.as_bytes()));
+    read.ok()?.ok()
+}
+
+/// The text up to the MOTION line: all `bvh_anim` needs to read the hierarchy.
+fn header_of(path: &Path) -> String {
+    use std::io::BufRead;
+    let mut reader = std::io::BufReader::new(std::fs::File::open(path).unwrap());
+    let mut header = String::new();
+    let mut line = String::new();
+    while reader.read_line(&mut line).unwrap() > 0 {
+        if line.trim().eq_ignore_ascii_case("MOTION") {
+            break;
+        }
+        header.push_str(&line);
+        line.clear();
+    }
+    header
+}
+
+/// Ours and bvh_anim's reading of one hierarchy agree: names (up to bvh_anim's cut), parents,
+/// offsets, End Sites and channels.
+fn same_hierarchy(ours: &Bvh, theirs: &bvh_anim::Bvh) -> Result<(), String> {
+    use bvh_anim::ChannelType as C;
+    let theirs: Vec<_> = theirs.joints().collect();
+    if theirs.len() != ours.joints.len() {
+        return Err(format!("{} joints, bvh_anim reads {}", ours.joints.len(), theirs.len()));
+    }
+    for (o, t) in ours.joints.iter().zip(&theirs) {
+        let t = t.data();
+        let cut = o.name.split(|c: char| c == ':' || c.is_ascii_whitespace()).next().unwrap_or("");
+        let channels: Vec<&str> = t
+            .channels()
+            .iter()
+            .map(|c| match c.channel_type() {
+                C::PositionX => "Xposition",
+                C::PositionY => "Yposition",
+                C::PositionZ => "Zposition",
+                C::RotationX => "Xrotation",
+                C::RotationY => "Yrotation",
+                C::RotationZ => "Zrotation",
+            })
+            .collect();
+        let near = |a: [f64; 3], b: [f64; 3]| (0..3).all(|k| close(a[k], b[k], 1e-6));
+        let agree = t.name() == cut
+            && t.parent_index() == o.parent
+            && near([t.offset().x as f64, t.offset().y as f64, t.offset().z as f64], o.offset)
+            && match (t.end_site(), o.end_site) {
+                (None, None) => true,
+                (Some(a), Some(b)) => near([a.x as f64, a.y as f64, a.z as f64], b),
+                _ => false,
+            }
+            && channels == o.channels.iter().map(|c| c.name()).collect::<Vec<_>>();
+        if !agree {
+            return Err(format!("joint '{}' reads differently: bvh_anim has {t:?}, we have {o:?}", o.name));
+        }
+    }
+    Ok(())
+}
+
+#[test]
+fn every_mocap_hierarchy_reads_the_same_as_bvh_anim() {
+    let Some(dir) = mocap_dir() else {
+        return;
+    };
+    let mut compared = 0;
+    let mut bvh_anim_refused = Vec::new();
+    let mut differ = Vec::new();
+    for path in bvh_files(&dir) {
+        let header = header_of(&path);
+        let Some(theirs) = bvh_anim_hierarchy(&header) else {
+            bvh_anim_refused.push(path.display().to_string());
+            continue;
+        };
+        // Ours reads the same header with one frame of zeros.
+        let channels: usize = theirs.joints().map(|j| j.data().channels().len()).sum();
+        let one_frame = format!("{header}MOTION\nFrames: 1\nFrame Time: 0.0333333\n{}\n", vec!["0"; channels].join(" "));
+        match parse_str(&one_frame, &path.display().to_string()) {
+            Ok(ours) => match same_hierarchy(&ours, &theirs) {
+                Ok(()) => compared += 1,
+                Err(e) => differ.push(format!("{}: {e}", path.display())),
+            },
+            Err(e) => differ.push(format!("we refuse what bvh_anim reads: {e}")),
+        }
+    }
+    eprintln!("{compared} hierarchies read the same as bvh_anim; bvh_anim refuses {}: {:?}", bvh_anim_refused.len(), bvh_anim_refused);
+    assert!(differ.is_empty(), "{} files differ:\n{}", differ.len(), differ.join("\n"));
+    assert!(compared > 0);
+}
+
+#[test]
+fn the_fixtures_read_the_same_as_bvh_anim() {
+    for (name, text) in [("small.bvh", SMALL), ("unusual.bvh", UNUSUAL)] {
+        let theirs = bvh_anim::from_bytes(text.as_bytes()).unwrap();
+        same_hierarchy(&parse_str(text, name).unwrap(), &theirs).unwrap_or_else(|e| panic!("{name}: {e}"));
+    }
+}
+
+/// Parse throughput on the shared mocap, to compare reader versions:
+/// `cargo test --release --test bvh -- --ignored --nocapture parse_speed`.
+#[test]
+#[ignore]
+fn parse_speed_on_the_shared_mocap() {
+    let Some(dir) = mocap_dir() else {
+        return;
+    };
+    let texts: Vec<(PathBuf, Vec<u8>)> = bvh_files(&dir).into_iter().map(|p| (p.clone(), std::fs::read(&p).unwrap())).collect();
+    let bytes: usize = texts.iter().map(|(_, t)| t.len()).sum();
+    for _ in 0..3 {
+        let t = Instant::now();
+        for (path, text) in &texts {
+            Bvh::parse(text, path).unwrap();
+        }
+        let s = t.elapsed().as_secs_f64();
+        eprintln!("parsed {} files, {:.0} MB in {s:.2} s: {:.0} MB/s", texts.len(), bytes as f64 / 1e6, bytes as f64 / 1e6 / s);
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// what other tools write: encodings, line endings, spelling
+
+#[test]
+fn utf8_byte_order_mark_before_hierarchy_is_skipped() {
+    let with_bom = format!("\u{feff}{SMALL}");
+    assert_eq!(parse_str(&with_bom, "bom.bvh").unwrap(), parse_str(SMALL, "small.bvh").unwrap());
+    // Lines still count from the first line of text.
+    expect_error(&format!("\u{feff}{}", replace_line(SMALL, 20, "0.5 90 0 1 0 0 4 5")), "bom_bad.bvh", 20, &["frame 1"]);
+}
+
+#[test]
+fn cr_only_and_mixed_line_endings_parse_and_count_lines() {
+    let lf = parse_str(SMALL, "lf.bvh").unwrap();
+    let cr = SMALL.replace('\n', "\r");
+    assert_eq!(parse_str(&cr, "cr.bvh").unwrap(), lf, "CR-only (old Mac) endings");
+    // CR, LF and CRLF in turn: still one line each.
+    let endings = ["\r", "\n", "\r\n"];
+    let mixed: String = SMALL.lines().enumerate().map(|(i, l)| format!("{l}{}", endings[i % 3])).collect();
+    assert_eq!(parse_str(&mixed, "mixed3.bvh").unwrap(), lf);
+    let bad: String = replace_line(SMALL, 20, "0.5 90 0 1 0 0 4 5").lines().enumerate().map(|(i, l)| format!("{l}{}", endings[i % 3])).collect();
+    expect_error(&bad, "mixed3_bad.bvh", 20, &["frame 1"]);
+    expect_error(&replace_line(SMALL, 8, "\t\tOFFSET 0 x 0").replace('\n', "\r"), "cr_bad.bvh", 8, &["'x'"]);
+}
+
+#[test]
+fn tabs_and_e_notation_numbers_parse() {
+    let text = SMALL
+        .replace("OFFSET 0 10 0", "OFFSET\t0\t1E+01\t0")
+        .replace("OFFSET 0 5 0", "OFFSET 5e-1 5E0 -1e-3")
+        .replace("Frame Time: 0.0333333", "Frame Time:\t3.33333e-2")
+        .replace("0 90 0 0 0 0 1 2 3", "0\t9e1\t0 0 0 0 1E+00 2e0\t3.0e+0");
+    let b = parse_str(&text, "enotation.bvh").unwrap();
+    assert_eq!(b.joints[1].offset, [0.0, 10.0, 0.0]);
+    assert_eq!(b.joints[1].end_site, Some([0.5, 5.0, -0.001]));
+    assert!((b.frame_time - 0.0333333).abs() < 1e-12);
+    assert_eq!(b.frame(0), &[0.0, 90.0, 0.0, 0.0, 0.0, 0.0, 1.0, 2.0, 3.0]);
+}
+
+#[test]
+fn lowercase_keywords_and_channel_names_parse() {
+    let lower = "hierarchy
+root Hips
+{
+\toffset 0 0 0
+\tchannels 6 XPOSITION yposition Zposition zrotation xrotation YROTATION
+\tjoint Spine
+\t{
+\t\tOffset 0 10 0
+\t\tChannels 3 Zrotation Xrotation Yrotation
+\t\tend site
+\t\t{
+\t\t\tOFFSET 0 5 0
+\t\t}
+\t}
+}
+motion
+frames: 3
+frame time: 0.0333333
+0 90 0 0 0 0 1 2 3
+0.5 90 0 1 0 0 4 5 6
+1 90 0 2 0 0 7 8 9
+";
+    assert_eq!(parse_str(lower, "lower.bvh").unwrap(), parse_str(SMALL, "small.bvh").unwrap());
+    let mixed = SMALL.replace("End Site", "End site").replace("ROOT Hips", "Root Hips").replace("Frames: 3", "FRAMES:3");
+    assert_eq!(parse_str(&mixed, "mixed_case.bvh").unwrap(), parse_str(SMALL, "small.bvh").unwrap());
+    // The writer spells them the standard way.
+    let text = parse_str(lower, "lower.bvh").unwrap().to_text();
+    assert!(text.contains("ROOT Hips\n") && text.contains("End Site\n") && text.contains("Xposition Yposition Zposition"), "{text}");
+}
+
+#[test]
+fn mixed_case_root_is_read_without_a_duplicate_name_error() {
+    // Once a misleading "duplicate joint name" on line 1: the pre-scan only knew "ROOT".
+    let text = SMALL.replace("ROOT Hips", "Root hip").replace("JOINT Spine", "Joint spine");
+    let b = parse_str(&text, "root_case.bvh").unwrap();
+    assert_eq!(b.joint_names(), vec!["hip".to_string(), "spine".to_string()]);
+    // A real duplicate still names its own line, whatever the keyword's case.
+    let dup = SMALL.replace("ROOT Hips", "Root hip").replace("JOINT Spine", "joint hip");
+    expect_error(&dup, "root_case_dup.bvh", 6, &["duplicate joint name 'hip'", "line 2"]);
+}
+
+#[test]
+fn joint_names_with_spaces_and_colons_are_kept_as_written() {
+    let text = SMALL.replace("ROOT Hips", "ROOT Character1: Hips").replace("JOINT Spine", "JOINT mixamorig:Spine  Upper\tPart {").replace("\t{\n\t\tOFFSET 0 10 0", "\t\tOFFSET 0 10 0");
+    let b = parse_str(&text, "names.bvh").unwrap_or_else(|e| panic!("{e}\n{text}"));
+    assert_eq!(b.joint_names(), vec!["Character1: Hips".to_string(), "mixamorig:Spine  Upper\tPart".to_string()]);
+    let back = parse_str(&b.to_text(), "names_out.bvh").unwrap();
+    assert_eq!(back, b, "names survive the writer");
+}
+
+#[test]
+fn names_do_not_keep_invisible_whitespace_at_their_ends() {
+    // Found by the fuzzer: a vertical tab (not ASCII whitespace to `split_ascii_whitespace`) ended a name.
+    let text = SMALL.replace("ROOT Hips", "ROOT Hips\u{b}").replace("JOINT Spine", "JOINT \u{a0}Spine\u{3000}");
+    let b = parse_str(&text, "invisible.bvh").unwrap();
+    assert_eq!(b.joint_names(), vec!["Hips".to_string(), "Spine".to_string()]);
+}
+
+// ---------------------------------------------------------------------------------------------
+// hierarchies other tools write
+
+#[test]
+fn leaf_joint_without_end_site_is_read() {
+    // SFU and Azure Kinect exports end chains in a JOINT with channels and no End Site; once
+    // "HIERARCHY declares 12 channels but 9 were read".
+    let text = "HIERARCHY
+ROOT Hips
+{
+\tOFFSET 0 0 0
+\tCHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation
+\tJOINT Spine
+\t{
+\t\tOFFSET 0 10 0
+\t\tCHANNELS 3 Zrotation Xrotation Yrotation
+\t\tJOINT Head
+\t\t{
+\t\t\tOFFSET 0 5 0
+\t\t\tCHANNELS 3 Zrotation Xrotation Yrotation
+\t\t}
+\t}
+}
+MOTION
+Frames: 1
+Frame Time: 0.0333333
+0 90 0 0 0 0 1 2 3 4 5 6
+";
+    let b = parse_str(text, "leaf.bvh").unwrap();
+    assert_eq!(b.joint_names(), vec!["Hips", "Spine", "Head"]);
+    assert_eq!(b.joints[2].parent, Some(1));
+    assert_eq!(b.joints[2].end_site, None);
+    assert_eq!(b.joints[2].first_channel, 9);
+    assert_eq!(b.num_channels, 12);
+    assert_eq!(parse_str(&b.to_text(), "leaf_out.bvh").unwrap(), b);
+}
+
+#[test]
+fn end_site_beside_child_joints_is_read() {
+    // Xsens exports with props: a joint with an End Site and then child joints; once "duplicate joint name".
+    let text = "HIERARCHY
+ROOT Hips
+{
+\tOFFSET 0 0 0
+\tCHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation
+\tJOINT Hand
+\t{
+\t\tOFFSET 0 10 0
+\t\tCHANNELS 3 Zrotation Xrotation Yrotation
+\t\tEnd Site
+\t\t{
+\t\t\tOFFSET 0 2 0
+\t\t}
+\t\tJOINT Prop1
+\t\t{
+\t\t\tOFFSET 1 0 0
+\t\t\tCHANNELS 3 Zrotation Xrotation Yrotation
+\t\t\tEnd Site
+\t\t\t{
+\t\t\t\tOFFSET 1 0 0
+\t\t\t}
+\t\t}
+\t\tJOINT Prop2
+\t\t{
+\t\t\tOFFSET -1 0 0
+\t\t\tCHANNELS 3 Zrotation Xrotation Yrotation
+\t\t}
+\t}
+}
+MOTION
+Frames: 1
+Frame Time: 0.0333333
+0 90 0 0 0 0 1 2 3 4 5 6 7 8 9
+";
+    let (b, warnings) = parse_warn(text, "props.bvh");
+    assert!(warnings.is_empty(), "{warnings:?}");
+    assert_eq!(b.joint_names(), vec!["Hips", "Hand", "Prop1", "Prop2"]);
+    assert_eq!(b.joints.iter().map(|j| j.parent).collect::<Vec<_>>(), vec![None, Some(0), Some(1), Some(1)]);
+    assert_eq!(b.joints[1].end_site, Some([0.0, 2.0, 0.0]));
+    assert_eq!(b.joints[2].end_site, Some([1.0, 0.0, 0.0]));
+    assert_eq!(parse_str(&b.to_text(), "props_out.bvh").unwrap(), b);
+}
+
+#[test]
+fn several_end_sites_keep_the_first_with_a_warning() {
+    let text = SMALL.replace("\t\t\tOFFSET 0 5 0\n\t\t}\n", "\t\t\tOFFSET 0 5 0\n\t\t}\n\t\tEnd Site\n\t\t{\n\t\t\tOFFSET 0 7 0\n\t\t}\n");
+    let (b, warnings) = parse_warn(&text, "two_ends.bvh");
+    assert_eq!(b.joints[1].end_site, Some([0.0, 5.0, 0.0]));
+    assert_eq!(warnings, vec!["line 14: joint 'Spine' has a second End Site; keeping the first".to_string()]);
+}
+
+#[test]
+fn zero_length_bones_are_valid() {
+    let text = SMALL.replace("OFFSET 0 10 0", "OFFSET 0 0 0").replace("OFFSET 0 5 0", "OFFSET 0 0 -0");
+    let b = parse_str(&text, "zero_bones.bvh").unwrap();
+    assert_eq!(b.joints[1].offset, [0.0; 3]);
+    assert_eq!(b.joints[1].end_site, Some([0.0; 3]));
+    let back = parse_str(&b.to_text(), "zero_bones_out.bvh").unwrap();
+    assert_eq!(back, b);
+    assert!(!b.to_text().contains("-0"), "no negative zero written");
+}
+
+#[test]
+fn braces_on_the_keyword_line_parse() {
+    let text = SMALL.replace("ROOT Hips\n{", "ROOT Hips {").replace("\t\tEnd Site\n\t\t{\n\t\t\tOFFSET 0 5 0\n\t\t}", "\t\tEnd Site { OFFSET 0 5 0 }").replace("\t}\n}\n", "\t}}\n");
+    assert_eq!(parse_str(&text, "braces.bvh").unwrap_or_else(|e| panic!("{e}\n{text}")), parse_str(SMALL, "small.bvh").unwrap());
+}
+
+// ---------------------------------------------------------------------------------------------
+// motion other tools write: frame counts, trailing text, frame times
+
+#[test]
+fn one_extra_frame_line_is_a_warning() {
+    let (b, warnings) = parse_warn(&replace_line(SMALL, 17, "Frames: 2"), "one_extra.bvh");
+    assert_eq!(b.num_frames(), 2, "the count wins");
+    assert_eq!(warnings, vec!["line 21: one more frame line than 'Frames: 2' says; using 2".to_string()]);
+    // parse drops the warning and reads the same.
+    assert_eq!(parse_str(&replace_line(SMALL, 17, "Frames: 2"), "one_extra.bvh").unwrap(), b);
+}
+
+#[test]
+fn trailing_text_after_the_last_frame_is_ignored() {
+    // Second Life exports can end in blank lines and key lists after the declared frames.
+    let text = format!("{SMALL}\n\n   \nKEYS 0 2\nease in\n0 1 2\n");
+    let (b, warnings) = parse_warn(&text, "second_life.bvh");
+    assert_eq!(b, parse_str(SMALL, "small.bvh").unwrap());
+    assert_eq!(warnings, vec!["line 25: ignoring the text after the last frame, from 'KEYS 0 2'".to_string()]);
+    // Blank lines alone say nothing.
+    let (_, warnings) = parse_warn(&format!("{SMALL}\n\n \t\n"), "blank_tail.bvh");
+    assert!(warnings.is_empty(), "{warnings:?}");
+    // Before the declared frames are read, text is an error on its line.
+    let early = replace_line(SMALL, 21, "KEYS 0 2");
+    expect_error(&early, "early_junk.bvh", 21, &["frame 2", "'KEYS'", "not a number"]);
+}
+
+#[test]
+fn absurd_frame_counts_are_refused_without_allocating() {
+    // The count is checked against what the file holds before the motion buffer is sized.
+    for count in ["99999999999", "18446744073709551615", "4611686018427387904"] {
+        expect_error(&replace_line(SMALL, 17, &format!("Frames: {count}")), "huge.bvh", 21, &[&format!("Frames: {count}"), "3 frame lines", "truncated"]);
+    }
+    expect_error(&replace_line(SMALL, 17, "Frames: 18446744073709551616"), "overflow.bvh", 17, &["Frames: N"]);
+    expect_error(&replace_line(SMALL, 17, "Frames: -1"), "negative.bvh", 17, &["Frames: N", "'Frames: -1'"]);
+    expect_error(&replace_line(SMALL, 17, "Frames: 2.5"), "fraction.bvh", 17, &["Frames: N"]);
+    expect_error(&replace_line(SMALL, 17, "Frames:"), "no_count.bvh", 17, &["Frames: N"]);
+}
+
+#[test]
+fn bad_frame_times_are_refused() {
+    for (time, words) in [
+        ("0", &["positive"][..]),
+        ("-0", &["positive"]),
+        ("-0.0333333", &["positive"]),
+        ("NaN", &["positive"]),
+        ("inf", &["positive"]),
+        ("1e308", &["'1e308' s", "at most 1 s"]),
+        ("1e999", &["positive"]),
+        ("33.333", &["frame time 33.333 s (did you mean 33.333 ms?)"]),
+        ("1.5", &["frame time 1.5 s (did you mean 1.5 ms?)"]),
+        ("1e-7", &["frames per second"]),
+        ("5e-324", &["frames per second"]),
+    ] {
+        expect_error(&replace_line(SMALL, 18, &format!("Frame Time: {time}")), &format!("time_{time}.bvh"), 18, words);
+    }
+}
+
+#[test]
+fn key_export_frame_times_up_to_1_s_are_fine() {
+    // Blocking exported at 1-10 fps (one frame per key) is legal, tests/data/wild/keys_1fps.bvh too.
+    for time in ["0.1", "0.5", "0.999", "1", "1.0", "0.0001"] {
+        let b = parse_str(&replace_line(SMALL, 18, &format!("Frame Time: {time}")), "keys.bvh").unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(b.frame_time, time.parse::<f64>().unwrap());
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// refusals, each on its line
+
+#[test]
+fn not_a_bvh_file_says_what_it_found() {
+    expect_error("{\"joints\": []}\n", "json.bvh", 1, &["not a BVH file: expected HIERARCHY on line 1, found '{\"joints\": []}'"]);
+    expect_error("\n\n  Some notes\nHIERARCHY\n", "notes.bvh", 3, &["not a BVH file", "'Some notes'"]);
+    expect_error("", "empty.bvh", 1, &["empty file"]);
+    expect_error(" \n\t\n", "blank.bvh", 1, &["empty file"]);
+    // A BVH keyword first is named as such.
+    expect_error(&SMALL.replace("HIERARCHY\n", ""), "no_hierarchy.bvh", 1, &["'ROOT' before HIERARCHY"]);
+    expect_error(&format!("JOINT Spine\n{SMALL}"), "joint_first.bvh", 1, &["'JOINT' before HIERARCHY"]);
+}
+
+#[test]
+fn non_utf8_and_utf16_text_are_refused() {
+    // A Latin-1 name on line 6: the byte offset and line are named.
+    let mut latin1 = SMALL.replace("JOINT Spine", "JOINT Schulter_X").into_bytes();
+    let x = SMALL.find("JOINT Spine").unwrap() + "JOINT Schulter_".len();
+    assert_eq!(latin1[x], b'X');
+    latin1[x] = 0xE4; // 'ä' in Latin-1
+    expect_error_bytes(&latin1, "latin1.bvh", 6, &["not UTF-8", &format!("byte {x}"), "0xE4"]);
+    // UTF-16 with either byte-order mark, and without one.
+    let utf16: Vec<u16> = SMALL.encode_utf16().collect();
+    let le: Vec<u8> = [0xFF, 0xFE].into_iter().chain(utf16.iter().flat_map(|u| u.to_le_bytes())).collect();
+    let be: Vec<u8> = [0xFE, 0xFF].into_iter().chain(utf16.iter().flat_map(|u| u.to_be_bytes())).collect();
+    let no_bom: Vec<u8> = utf16.iter().flat_map(|u| u.to_le_bytes()).collect();
+    expect_error_bytes(&le, "utf16le.bvh", 1, &["UTF-16 text: save it as UTF-8"]);
+    expect_error_bytes(&be, "utf16be.bvh", 1, &["UTF-16 text: save it as UTF-8"]);
+    expect_error_bytes(&no_bom, "utf16.bvh", 1, &["UTF-16", "save it as UTF-8"]);
+    // The byte offset counts the UTF-8 byte-order mark.
+    let mut bom_latin1 = b"\xEF\xBB\xBF".to_vec();
+    bom_latin1.extend_from_slice(&latin1);
+    expect_error_bytes(&bom_latin1, "bom_latin1.bvh", 6, &[&format!("byte {}", x + 3)]);
+}
+
+#[test]
+fn second_root_is_refused() {
+    let root = &SMALL[SMALL.find("ROOT").unwrap()..SMALL.find("MOTION").unwrap()];
+    let two = SMALL.replace("MOTION\n", &format!("{}MOTION\n", root.replace("Hips", "Hips2").replace("Spine", "Spine2")));
+    expect_error(&two, "two_roots.bvh", 16, &["second ROOT 'Hips2' (line 16): only one skeleton per file is supported"]);
+    // A ROOT inside a joint is named as such.
+    let nested = SMALL.replace("JOINT Spine", "ROOT Spine");
+    expect_error(&nested, "nested_root.bvh", 6, &["ROOT 'Spine' inside joint 'Hips'"]);
+}
+
+#[test]
+fn second_hierarchy_is_refused() {
+    expect_error(&SMALL.replace("ROOT Hips", "HIERARCHY\nROOT Hips"), "two_hierarchies.bvh", 2, &["second HIERARCHY", "line 1"]);
+}
+
+#[test]
+fn root_or_joint_without_a_name_is_refused() {
+    expect_error(&SMALL.replace("ROOT Hips", "ROOT :"), "root_colon.bvh", 2, &["ROOT without a name", "':'"]);
+    expect_error(&SMALL.replace("ROOT Hips", "ROOT"), "root_bare.bvh", 2, &["ROOT without a name"]);
+    expect_error(&SMALL.replace("JOINT Spine", "JOINT   "), "joint_bare.bvh", 6, &["JOINT without a name"]);
+    expect_error(&SMALL.replace("JOINT Spine\n\t{", "JOINT {"), "joint_brace.bvh", 6, &["JOINT without a name"]);
+}
+
+#[test]
+fn unbalanced_braces_name_their_line() {
+    // An extra '}' after the ROOT closes: "unmatched", not "no MOTION".
+    expect_error(&SMALL.replace("}\nMOTION", "}\n}\nMOTION"), "extra_close.bvh", 16, &["unmatched '}'"]);
+    // An extra '}' inside: the JOINT after it is outside the ROOT.
+    let inner = UNUSUAL.replace("\t\t}\n\t}\n\tJOINT side", "\t\t}\n\t}\n}\n\tJOINT side");
+    expect_error(&inner, "extra_close_inner.bvh", 21, &["JOINT 'side' outside the ROOT"]);
+    // A missing '}' before MOTION names MOTION's line and the open joint.
+    expect_error(&SMALL.replace("\t}\n}\nMOTION", "\t}\nMOTION"), "missing_close.bvh", 15, &["MOTION inside joint 'Hips' (line 2)", "'}' is missing"]);
+    // '{' without a keyword, and a keyword without '{'.
+    expect_error(&SMALL.replace("\t\tEnd Site\n", ""), "stray_open.bvh", 10, &["unexpected '{'"]);
+    expect_error(&SMALL.replace("JOINT Spine\n\t{", "JOINT Spine"), "no_open.bvh", 7, &["expected '{' after JOINT 'Spine'", "'OFFSET'"]);
+}
+
+#[test]
+fn channel_lists_are_checked() {
+    expect_error(&replace_line(SMALL, 9, "\t\tCHANNELS 3 Zrotation Xrotation Zrotation"), "twice.bvh", 9, &["Zrotation twice"]);
+    expect_error(&replace_line(SMALL, 9, "\t\tCHANNELS 99999999999999999999 Zrotation"), "huge_count.bvh", 9, &["CHANNELS needs a count"]);
+    expect_error(&replace_line(SMALL, 9, "\t\tCHANNELS"), "no_count.bvh", 9, &["CHANNELS needs a count"]);
+    expect_error(&replace_line(SMALL, 9, "\t\tCHANNELS 3 Zrotation Xrotation Yrot"), "abbrev.bvh", 9, &["unknown channel 'Yrot'"]);
+    expect_error(&SMALL.replace("\t\t\tOFFSET 0 5 0", "\t\t\tOFFSET 0 5 0\n\t\t\tCHANNELS 0"), "end_site_channels.bvh", 13, &["CHANNELS in the End Site"]);
+    expect_error(&SMALL.replace("\t\tCHANNELS 3 Zrotation Xrotation Yrotation", "\t\tCHANNELS 0\n\t\tCHANNELS 0"), "two_lists.bvh", 10, &["second CHANNELS"]);
+}
+
+#[test]
+fn one_rotation_channel_is_an_error_on_the_joint_line() {
+    let text = replace_line(SMALL, 9, "\t\tCHANNELS 1 Yrotation");
+    let text = text.replace("0 0 1 2 3\n", "0 0 1\n").replace("0 0 4 5 6\n", "0 0 4\n").replace("0 0 7 8 9\n", "0 0 7\n");
+    expect_error(&text, "one_rot.bvh", 6, &["joint 'Spine' has 1 rotation channels; expected 0 or 3"]);
+}
+
+#[test]
+fn non_finite_or_absurd_offsets_are_refused() {
+    for (value, words) in [("inf", &["'inf'", "not finite"][..]), ("nan", &["'nan'", "not finite"]), ("1e309", &["not finite"]), ("1e7", &["'1e7'", "bone length"]), ("-1000001", &["bone length"])] {
+        expect_error(&replace_line(SMALL, 8, &format!("\t\tOFFSET 0 {value} 0")), &format!("offset_{value}.bvh"), 8, words);
+        expect_error(&replace_line(SMALL, 12, &format!("\t\t\tOFFSET {value} 0 0")), &format!("end_{value}.bvh"), 12, words);
+    }
+    // 1e6 itself is a (huge) bone.
+    parse_str(&replace_line(SMALL, 8, "\t\tOFFSET 0 1e6 0"), "big_bone.bvh").unwrap();
+}
+
+#[test]
+fn missing_or_repeated_offsets_are_refused() {
+    expect_error(&SMALL.replace("\t\tOFFSET 0 10 0\n", ""), "no_offset.bvh", 6, &["joint 'Spine' has no OFFSET"]);
+    expect_error(&SMALL.replace("\t\t\tOFFSET 0 5 0\n", ""), "no_end_offset.bvh", 10, &["End Site of joint 'Spine' has no OFFSET"]);
+    expect_error(&SMALL.replace("\t\tOFFSET 0 10 0\n", "\t\tOFFSET 0 10 0\n\t\tOFFSET 0 10 0\n"), "two_offsets.bvh", 9, &["second OFFSET in joint 'Spine'"]);
+}
+
+#[test]
+fn deep_nesting_is_refused_not_a_stack_overflow() {
+    let chain = |depth: usize| -> String {
+        let mut text = String::from("HIERARCHY\nROOT j0\n{\nOFFSET 0 0 0\nCHANNELS 3 Zrotation Xrotation Yrotation\n");
+        for d in 1..depth {
+            text.push_str(&format!("JOINT j{d}\n{{\nOFFSET 0 1 0\nCHANNELS 3 Zrotation Xrotation Yrotation\n"));
+        }
+        text.push_str(&"}\n".repeat(depth));
+        text.push_str(&format!("MOTION\nFrames: 1\nFrame Time: 0.0333333\n{}\n", vec!["0"; 3 * depth].join(" ")));
+        text
+    };
+    let deep = parse_str(&chain(500), "deep.bvh").unwrap();
+    assert_eq!(parse_str(&deep.to_text(), "deep_out.bvh").unwrap(), deep);
+    expect_error(&chain(100_000), "too_deep.bvh", 1 + 4 * 1000 + 1, &["nested more than 1000 deep"]);
+}
+
+#[test]
+fn parse_is_parse_with_warnings_less_the_warnings() {
+    let text = format!("{}junk\n", replace_line(SMALL, 17, "Frames: 2"));
+    let (b, warnings) = parse_warn(&text, "w.bvh");
+    assert_eq!(warnings.len(), 2, "{warnings:?}");
+    assert!(warnings.iter().all(|w| w.starts_with("line ")), "{warnings:?}");
+    assert_eq!(parse_str(&text, "w.bvh").unwrap(), b);
+    assert!(parse_warn(SMALL, "small.bvh").1.is_empty());
 }

@@ -1,14 +1,29 @@
-//! BVH text in and out.
+//! BVH text in and out. Owns [`Bvh`] (a hierarchy of [`Joint`]s plus f64 motion), its reader
+//! ([`Bvh::parse`], [`Bvh::parse_with_warnings`]), its writer ([`Bvh::to_text`]) and what a
+//! file's position channels mean ([`PositionReading`]).
 //!
-//! Parsing goes through `bvh_anim` 0.4 for the HIERARCHY and MOTION sections. `bvh_anim` falls
-//! short on real files in a few ways, so this module wraps it: it reports no line for a wrong
-//! number of values on one frame line, accepts NaN, panics on a negative frame time, does not reject
-//! duplicate joint names, keeps values as f32 and cannot build a skeleton or add frames. We
-//! pre-validate the text (line-numbered errors), convert to our own [`Bvh`] and write BVH with our
-//! own writer, which keeps the input's hierarchy, names, offsets, End Sites, channel orders and
-//! frame time and prints motion with 6 decimals.
+//! We read the HIERARCHY ourselves, not through `bvh_anim` 0.4 (tests/bvh.rs keeps it as a
+//! cross-check on the files it reads), because it misreads files Blender and three.js read: it
+//! drops a leaf JOINT that has no End Site (SFU, Azure Kinect) and a JOINT that follows an End
+//! Site (Xsens props), so channels and names stop lining up ("HIERARCHY declares 78 channels but
+//! 75 were read", "duplicate joint name"); it cuts names at ':' and spaces, counts lines from 0,
+//! keeps f32 and panics on a second HIERARCHY or a nameless ROOT. This reader takes any line
+//! ending (LF, CRLF, a lone CR, mixed), a UTF-8 byte-order mark, keywords and channel names in
+//! any case, and keeps names exactly as written.
+//!
+//! Every refusal is a [`BvhError::AtLine`] naming the file and line. No input makes the reader
+//! panic, recurse or allocate beyond what the input's size allows: nesting is an explicit stack
+//! (at most `MAX_DEPTH` deep), and `Frames:` only sizes the motion buffer up to the values the
+//! rest of the file can hold. What it can read past (one frame line more than `Frames:` says,
+//! text after the last frame, a second End Site) comes back as warnings from
+//! [`Bvh::parse_with_warnings`].
+//!
+//! The writer keeps the input's hierarchy, names, offsets, End Sites, channel orders and frame
+//! time exactly (shortest text that reads back as the same f64) and prints motion with 6 decimals.
 
+use std::collections::HashMap;
 use std::fmt::Write as _;
+use std::ops::{Range, RangeInclusive};
 use std::path::{Path, PathBuf};
 
 use thiserror::Error;
@@ -45,17 +60,6 @@ impl Channel {
     }
     pub fn is_rotation(self) -> bool {
         matches!(self, Channel::Xrotation | Channel::Yrotation | Channel::Zrotation)
-    }
-    fn from_anim(c: bvh_anim::ChannelType) -> Self {
-        use bvh_anim::ChannelType as C;
-        match c {
-            C::PositionX => Channel::Xposition,
-            C::PositionY => Channel::Yposition,
-            C::PositionZ => Channel::Zposition,
-            C::RotationX => Channel::Xrotation,
-            C::RotationY => Channel::Yrotation,
-            C::RotationZ => Channel::Zrotation,
-        }
     }
 }
 
@@ -129,11 +133,7 @@ pub enum BvhError {
 
 impl Bvh {
     pub fn num_frames(&self) -> usize {
-        if self.num_channels == 0 {
-            0
-        } else {
-            self.motion.len() / self.num_channels
-        }
+        self.motion.len().checked_div(self.num_channels).unwrap_or(0)
     }
     pub fn fps(&self) -> f64 {
         1.0 / self.frame_time
@@ -157,74 +157,49 @@ impl Bvh {
 
     /// Reads and validates a BVH file.
     pub fn load(path: &Path) -> Result<Bvh, BvhError> {
-        let bytes = std::fs::read(path).map_err(|source| BvhError::Io { path: path.to_owned(), source })?;
-        Bvh::parse(&bytes, path)
+        Bvh::load_with_warnings(path).map(|(bvh, _)| bvh)
     }
 
-    /// Parses BVH text; `origin` names the file in errors.
+    /// Reads and validates a BVH file, with what the reader read past (see [`Bvh::parse_with_warnings`]).
+    pub fn load_with_warnings(path: &Path) -> Result<(Bvh, Vec<String>), BvhError> {
+        let bytes = std::fs::read(path).map_err(|source| BvhError::Io { path: path.to_owned(), source })?;
+        Bvh::parse_with_warnings(&bytes, path)
+    }
+
+    /// Parses BVH text; `origin` names the file in errors. Warnings are dropped (see
+    /// [`Bvh::parse_with_warnings`]).
     pub fn parse(bytes: &[u8], origin: &Path) -> Result<Bvh, BvhError> {
-        let text = std::str::from_utf8(bytes).map_err(|e| BvhError::File {
-            path: origin.to_owned(),
-            message: format!("not UTF-8 text (byte {})", e.valid_up_to()),
-        })?;
-        let at = |line: usize, message: String| BvhError::AtLine { path: origin.to_owned(), line, message };
-        let header = prescan(text).map_err(|(line, m)| at(line, m))?;
-        // bvh_anim reads the hierarchy; the motion values were already read (as f64) by `prescan`.
-        let hierarchy_only = format!("{}MOTION\nFrames: 0\nFrame Time: {}\n", &text[..header.motion_offset], header.frame_time);
-        let anim = bvh_anim::from_bytes(hierarchy_only.as_bytes()).map_err(|e| {
-            let line = e.line().map(|l| l + 1).unwrap_or(header.motion_line);
-            at(line, strip_line_prefix(&e.to_string()))
-        })?;
-        let mut joints: Vec<Joint> = Vec::new();
-        let mut first_channel = 0;
-        for (index, j) in anim.joints().enumerate() {
-            let data = j.data();
-            // bvh_anim splits names at ':' (Mixamo's `mixamorig:Hips`); keep the name as written.
-            let name = header.joint_names.get(index).cloned().unwrap_or_else(|| data.name().to_string());
-            if let Some(prev) = joints.iter().position(|p| p.name == name) {
-                let line = header.joint_lines.get(joints.len()).copied().unwrap_or(1);
-                return Err(at(line, format!("duplicate joint name '{name}' (also joint #{})", prev + 1)));
-            }
-            let o = data.offset();
-            let channels: Vec<Channel> = data.channels().iter().map(|c| Channel::from_anim(c.channel_type())).collect();
-            let n = channels.len();
-            joints.push(Joint {
-                name,
-                parent: data.parent_index(),
-                offset: [o.x as f64, o.y as f64, o.z as f64],
-                channels,
-                first_channel,
-                end_site: data.end_site().map(|e| [e.x as f64, e.y as f64, e.z as f64]),
-            });
-            first_channel += n;
-        }
-        if joints.is_empty() {
-            return Err(at(1, "no joints in HIERARCHY".into()));
-        }
-        for (i, j) in joints.iter().enumerate() {
-            let rot = j.channels.iter().filter(|c| c.is_rotation()).count();
-            if rot != 0 && j.rotation_order().is_none() {
-                let line = header.joint_lines.get(i).copied().unwrap_or(1);
-                return Err(at(line, format!("joint '{}' has {rot} rotation channels; expected 0 or 3", j.name)));
-            }
-        }
-        if first_channel != header.channels_declared {
-            return Err(BvhError::File {
-                path: origin.to_owned(),
-                message: format!("HIERARCHY declares {} channels but {} were read", header.channels_declared, first_channel),
-            });
-        }
-        let mut bvh = Bvh { joints, frame_time: header.frame_time, num_channels: first_channel, motion: header.motion, position_reading: PositionReading::Offset };
+        Bvh::parse_with_warnings(bytes, origin).map(|(bvh, _)| bvh)
+    }
+
+    /// Parses BVH text and says what it read past, one sentence per oddity starting "line N: ",
+    /// e.g. "line 205: one more frame line than 'Frames: 200' says; using 200".
+    pub fn parse_with_warnings(bytes: &[u8], origin: &Path) -> Result<(Bvh, Vec<String>), BvhError> {
+        let at = |(line, message): Refusal| BvhError::AtLine { path: origin.to_owned(), line, message };
+        let text = decode(bytes).map_err(at)?;
+        let mut warnings = Vec::new();
+        let mut lines = Lines::new(text);
+        let joints = read_hierarchy(&mut lines, &mut warnings).map_err(at)?;
+        let num_channels = joints.iter().map(|j| j.channels.len()).sum();
+        let (frame_time, motion) = read_motion(&mut lines, num_channels, &mut warnings).map_err(at)?;
+        let mut bvh = Bvh { joints, frame_time, num_channels, motion, position_reading: PositionReading::Offset };
         bvh.position_reading = detect_position_reading(&bvh);
-        Ok(bvh)
+        Ok((bvh, warnings))
     }
 
     /// BVH text, keeping hierarchy, names, offsets, End Sites, channel orders and frame time.
     pub fn to_text(&self) -> String {
         let mut out = String::with_capacity(64 + self.motion.len() * 11);
         out.push_str("HIERARCHY\n");
+        // Children listed once: `children()` scans every joint, which is quadratic over a whole skeleton.
+        let mut children = vec![Vec::new(); self.joints.len()];
+        for (i, joint) in self.joints.iter().enumerate() {
+            if let Some(siblings) = joint.parent.and_then(|p| children.get_mut(p)) {
+                siblings.push(i);
+            }
+        }
         for root in (0..self.joints.len()).filter(|&i| self.joints[i].parent.is_none()) {
-            self.write_joint(&mut out, root, 0);
+            self.write_joint(&mut out, &children, root, 0);
         }
         let _ = writeln!(out, "MOTION\nFrames: {}\nFrame Time: {}", self.num_frames(), format_float(self.frame_time));
         for f in 0..self.num_frames() {
@@ -240,7 +215,7 @@ impl Bvh {
         out
     }
 
-    fn write_joint(&self, out: &mut String, j: usize, depth: usize) {
+    fn write_joint(&self, out: &mut String, children: &[Vec<usize>], j: usize, depth: usize) {
         let ind = "\t".repeat(depth);
         let joint = &self.joints[j];
         let kind = if joint.parent.is_none() { "ROOT" } else { "JOINT" };
@@ -248,8 +223,8 @@ impl Bvh {
         let _ = writeln!(out, "{ind}\tOFFSET {}", format_vec(&joint.offset));
         let names: Vec<&str> = joint.channels.iter().map(|c| c.name()).collect();
         let _ = writeln!(out, "{ind}\tCHANNELS {} {}", names.len(), names.join(" "));
-        for c in self.children(j).collect::<Vec<_>>() {
-            self.write_joint(out, c, depth + 1);
+        for &c in &children[j] {
+            self.write_joint(out, children, c, depth + 1);
         }
         if let Some(e) = joint.end_site {
             let _ = writeln!(out, "{ind}\tEnd Site\n{ind}\t{{\n{ind}\t\tOFFSET {}\n{ind}\t}}", format_vec(&e));
@@ -268,6 +243,7 @@ impl Bvh {
 ///   as Bandai, SMPL and MakeHuman exports and Blender's exporter write) mean translations;
 /// - a root with a non-zero OFFSET whose position channel lies near that OFFSET (the rest position
 ///   written twice) means a translation: added, the character would stand on twice its height.
+///
 /// Anything else keeps the classic reading (OFFSET + channel).
 pub fn detect_position_reading(bvh: &Bvh) -> PositionReading {
     if bvh.num_frames() == 0 {
@@ -304,31 +280,14 @@ pub fn detect_position_reading(bvh: &Bvh) -> PositionReading {
         return PositionReading::Translation;
     }
     for root in bvh.joints.iter().filter(|j| j.parent.is_none()) {
-        let length = crate::kinematics::norm(root.offset);
+        let length = crate::motion::kinematics::norm(root.offset);
         if let Some(p) = channel_position(root) {
-            if length > 1e-6 && crate::kinematics::norm(crate::kinematics::sub(p, root.offset)) < 0.25 * length {
+            if length > 1e-6 && crate::motion::kinematics::norm(crate::motion::kinematics::sub(p, root.offset)) < 0.25 * length {
                 return PositionReading::Translation;
             }
         }
     }
     PositionReading::Offset
-}
-
-/// bvh_anim puts its own 0-based line inside some messages ("...hierarchy: 7: could not parse...");
-/// ours is already in front, so drop it.
-fn strip_line_prefix(message: &str) -> String {
-    let mut out = String::with_capacity(message.len());
-    let mut rest = message;
-    while let Some(i) = rest.find(": ") {
-        out.push_str(&rest[..i + 2]);
-        rest = &rest[i + 2..];
-        let digits = rest.chars().take_while(|c| c.is_ascii_digit()).count();
-        if digits > 0 && rest[digits..].starts_with(": ") {
-            rest = &rest[digits + 2..];
-        }
-    }
-    out.push_str(rest);
-    out
 }
 
 fn clean_zero(v: f64) -> f64 {
@@ -340,13 +299,13 @@ fn clean_zero(v: f64) -> f64 {
     }
 }
 
-/// Shortest text that reads back as the same f32 value (offsets and frame time came in as f32/f64).
+/// Shortest text that reads back as the same f64 (Rust's `{}` never uses an exponent). Zero is
+/// written "0", also for -0.
 fn format_float(v: f64) -> String {
-    let f = v as f32;
-    if f as f64 == v {
-        format!("{}", f)
+    if v == 0.0 {
+        "0".to_string()
     } else {
-        format!("{}", v)
+        format!("{v}")
     }
 }
 
@@ -354,114 +313,616 @@ fn format_vec(v: &[f64; 3]) -> String {
     format!("{} {} {}", format_float(v[0]), format_float(v[1]), format_float(v[2]))
 }
 
-struct Header {
-    frame_time: f64,
-    channels_declared: usize,
-    motion_line: usize,
-    /// Byte offset of the MOTION keyword.
-    motion_offset: usize,
-    /// Names as written on each ROOT/JOINT line.
-    joint_names: Vec<String>,
-    motion: Vec<f64>,
-    /// 1-based line of each ROOT/JOINT declaration, in order.
-    joint_lines: Vec<usize>,
+/// Deepest joint nesting read. Real skeletons nest under 30 deep; the writer recurses once per level.
+const MAX_DEPTH: usize = 1000;
+/// Largest |OFFSET| component read, in file units: 1e6 cm is 10 km, beyond any rig in any unit.
+const MAX_OFFSET: f64 = 1e6;
+/// Frame times read, in seconds: 10 000 fps down to 1 fps (key exports at 1-10 fps are legal;
+/// more than 1 s is a time in milliseconds by mistake).
+const FRAME_TIME_RANGE: RangeInclusive<f64> = 1e-4..=1.0;
+
+/// A refusal before the file name is attached: (1-based line, message).
+type Refusal = (usize, String);
+
+/// The text of a BVH file: UTF-8, with a leading byte-order mark dropped.
+fn decode(bytes: &[u8]) -> Result<&str, Refusal> {
+    if bytes.starts_with(&[0xFF, 0xFE]) || bytes.starts_with(&[0xFE, 0xFF]) {
+        return Err((1, "UTF-16 text: save it as UTF-8".into()));
+    }
+    // "HIERARCHY" in UTF-16 without a byte-order mark: every other byte is 0.
+    if bytes.len() >= 2 && (bytes[0] == 0) != (bytes[1] == 0) {
+        return Err((1, "UTF-16 text (no byte-order mark): save it as UTF-8".into()));
+    }
+    const BOM: &[u8] = b"\xEF\xBB\xBF";
+    let body = bytes.strip_prefix(BOM).unwrap_or(bytes);
+    std::str::from_utf8(body).map_err(|e| {
+        let bad = e.valid_up_to();
+        let byte = bad + (bytes.len() - body.len());
+        (line_of_byte(body, bad), format!("not UTF-8 text (byte {byte} is 0x{:02X}): save it as UTF-8", body[bad]))
+    })
 }
 
-/// Line-by-line checks that `bvh_anim` does not make (or makes without a line number, or panics on).
-fn prescan(text: &str) -> Result<Header, (usize, String)> {
-    let mut channels_declared = 0usize;
-    let mut joint_lines = Vec::new();
-    let mut joint_names = Vec::new();
-    let mut offset = 0usize;
-    let mut lines = text.split('\n').enumerate().map(|(i, l)| {
-        let start = offset;
-        offset += l.len() + 1;
-        (i + 1, l.trim_end_matches('\r'), start)
-    });
-    let mut motion_line = 0;
-    let mut motion_offset = 0;
-    let mut last_line = 1;
-    for (n, line, start) in lines.by_ref() {
-        let t = line.trim();
-        if !t.is_empty() {
-            last_line = n;
+/// 1-based line holding byte `pos`, counting LF, CRLF and lone CR as line ends (as [`Lines`] does).
+fn line_of_byte(bytes: &[u8], pos: usize) -> usize {
+    let before = &bytes[..pos];
+    let lone_cr = before.iter().enumerate().filter(|&(i, &b)| b == b'\r' && bytes.get(i + 1) != Some(&b'\n')).count();
+    1 + before.iter().filter(|&&b| b == b'\n').count() + lone_cr
+}
+
+/// The lines of a text, numbered from 1. A line ends at LF, CRLF or a lone CR (old Mac exports),
+/// so every line ending an editor shows counts once.
+struct Lines<'a> {
+    text: &'a str,
+    pos: usize,
+    number: usize,
+    /// Last line with something other than whitespace: where a file that ends too early is reported.
+    last_content: usize,
+}
+
+impl<'a> Lines<'a> {
+    fn new(text: &'a str) -> Self {
+        Lines { text, pos: 0, number: 0, last_content: 1 }
+    }
+    fn bytes_left(&self) -> usize {
+        self.text.len() - self.pos
+    }
+    /// The next line that is not blank.
+    fn next_with_content(&mut self) -> Option<(usize, &'a str)> {
+        self.find(|(_, l)| l.bytes().any(|b| !b.is_ascii_whitespace()))
+    }
+}
+
+impl<'a> Iterator for Lines<'a> {
+    type Item = (usize, &'a str);
+    fn next(&mut self) -> Option<(usize, &'a str)> {
+        let rest = &self.text.as_bytes()[self.pos..];
+        if rest.is_empty() {
+            return None;
         }
-        let mut tok = t.split_whitespace();
-        match tok.next() {
-            Some(kw @ ("ROOT" | "JOINT")) => {
-                joint_lines.push(n);
-                let name = t[kw.len()..].trim();
-                if name.is_empty() {
-                    return Err((n, "joint without a name".into()));
-                }
-                joint_names.push(name.to_string());
+        let (len, ending) = match rest.iter().position(|&b| b == b'\n' || b == b'\r') {
+            Some(i) if rest[i] == b'\r' && rest.get(i + 1) == Some(&b'\n') => (i, 2),
+            Some(i) => (i, 1),
+            None => (rest.len(), 0),
+        };
+        let line = &self.text[self.pos..self.pos + len];
+        self.pos += len + ending;
+        self.number += 1;
+        if line.bytes().any(|b| !b.is_ascii_whitespace()) {
+            self.last_content = self.number;
+        }
+        Some((self.number, line))
+    }
+}
+
+/// Byte ranges of the words of a line: runs between whitespace (any Unicode whitespace, so a name
+/// never starts or ends with an invisible character), with '{' and '}' words of their own (so
+/// `ROOT Hips {` and `}}` read as they look).
+fn split_words(line: &str, words: &mut Vec<Range<usize>>) {
+    words.clear();
+    let mut start = None;
+    for (i, c) in line.char_indices() {
+        let brace = c == '{' || c == '}';
+        if c.is_whitespace() || brace {
+            if let Some(s) = start.take() {
+                words.push(s..i);
             }
-            Some("CHANNELS") => {
-                let count: usize = tok
-                    .next()
-                    .and_then(|c| c.parse().ok())
-                    .ok_or((n, "CHANNELS needs a count".to_string()))?;
-                let names = tok.count();
-                if names != count {
-                    return Err((n, format!("CHANNELS says {count} but lists {names}")));
-                }
-                channels_declared += count;
+            if brace {
+                words.push(i..i + 1);
             }
-            Some("MOTION") => {
-                motion_line = n;
-                motion_offset = start;
-                break;
-            }
-            _ => {}
+        } else if start.is_none() {
+            start = Some(i);
         }
     }
-    if motion_line == 0 {
-        return Err((last_line.max(1), "no MOTION section (file truncated?)".into()));
+    if let Some(s) = start {
+        words.push(s..line.len());
     }
-    let mut lines = lines.map(|(n, l, _)| (n, l));
-    let mut next_nonempty = || lines.by_ref().find(|(_, l)| !l.trim().is_empty());
-    let (fl, frames_line) = next_nonempty().ok_or((motion_line, "MOTION has no 'Frames:' line".to_string()))?;
-    let frames: usize = frames_line
-        .trim()
-        .strip_prefix("Frames:")
-        .and_then(|v| v.trim().parse().ok())
-        .ok_or((fl, format!("expected 'Frames: N', found '{}'", frames_line.trim())))?;
-    let (tl, time_line) = next_nonempty().ok_or((fl, "no 'Frame Time:' line".to_string()))?;
-    let frame_time: f64 = time_line
-        .trim()
-        .strip_prefix("Frame Time:")
-        .and_then(|v| v.trim().parse().ok())
-        .ok_or((tl, format!("expected 'Frame Time: seconds', found '{}'", time_line.trim())))?;
-    if !(frame_time.is_finite() && frame_time > 0.0) {
-        return Err((tl, format!("frame time must be a positive number of seconds, found {frame_time}")));
+}
+
+/// A word for a message: quoted, control characters escaped, cut at 40 characters.
+fn quote(word: &str) -> String {
+    let mut out = String::new();
+    for c in word.chars().take(40) {
+        if c.is_control() {
+            out.extend(c.escape_default());
+        } else {
+            out.push(c);
+        }
     }
+    if word.chars().nth(40).is_some() {
+        out.push_str("...");
+    }
+    format!("'{out}'")
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Keyword {
+    Hierarchy,
+    Root,
+    Joint,
+    End,
+    Site,
+    Offset,
+    Channels,
+    Motion,
+    Open,
+    Close,
+}
+
+/// The HIERARCHY keyword a word is, in any case (`End site`, `root`).
+fn keyword(word: &str) -> Option<Keyword> {
+    const NAMES: [(&str, Keyword); 8] = [
+        ("HIERARCHY", Keyword::Hierarchy),
+        ("ROOT", Keyword::Root),
+        ("JOINT", Keyword::Joint),
+        ("End", Keyword::End),
+        ("Site", Keyword::Site),
+        ("OFFSET", Keyword::Offset),
+        ("CHANNELS", Keyword::Channels),
+        ("MOTION", Keyword::Motion),
+    ];
+    match word {
+        "{" => Some(Keyword::Open),
+        "}" => Some(Keyword::Close),
+        _ => NAMES.iter().find(|(name, _)| word.eq_ignore_ascii_case(name)).map(|&(_, k)| k),
+    }
+}
+
+impl Channel {
+    const ALL: [Channel; 6] =
+        [Channel::Xposition, Channel::Yposition, Channel::Zposition, Channel::Xrotation, Channel::Yrotation, Channel::Zrotation];
+
+    /// The channel a CHANNELS word names, in any case (`xrotation`, `XPOSITION`).
+    fn from_name(word: &str) -> Option<Channel> {
+        Channel::ALL.into_iter().find(|c| word.eq_ignore_ascii_case(c.name()))
+    }
+}
+
+/// A ROOT or JOINT as read so far.
+struct JointDraft<'a> {
+    name: &'a str,
+    parent: Option<usize>,
+    /// Line of its ROOT/JOINT keyword.
+    line: usize,
+    offset: Option<[f64; 3]>,
+    /// None until its CHANNELS line (a joint without one has no channels).
+    channels: Option<Vec<Channel>>,
+    end_site: Option<[f64; 3]>,
+}
+
+/// A block whose '{' has been read and whose '}' has not.
+enum Block {
+    Joint(usize),
+    EndSite { owner: usize, line: usize, offset: Option<[f64; 3]> },
+}
+
+/// What the next '{' opens.
+enum Opening {
+    Joint(usize),
+    EndSite { owner: usize, line: usize },
+}
+
+/// Reads from HIERARCHY up to and including the MOTION line.
+fn read_hierarchy(lines: &mut Lines<'_>, warnings: &mut Vec<String>) -> Result<Vec<Joint>, Refusal> {
+    let mut tree = Tree::default();
+    let mut words = Vec::new();
+    while let Some((n, line)) = lines.next() {
+        split_words(line, &mut words);
+        let motion_read = tree.read_line(n, line, &words, warnings).map_err(|(at, message)| {
+            // A file cut inside a line fails on that line's syntax; say what really went wrong.
+            let cut_here = at == n && lines.bytes_left() == 0 && !lines.text.ends_with(['\n', '\r']);
+            (at, if cut_here { format!("{message}; the file ends here, with no MOTION section (file truncated?)") } else { message })
+        })?;
+        if motion_read {
+            return finish_joints(tree.drafts);
+        }
+    }
+    let last = lines.last_content;
+    Err(match (tree.hierarchy_line, &tree.awaiting, tree.open.last()) {
+        (None, _, _) => (last, "empty file: not a BVH file".to_string()),
+        (_, Some(Opening::Joint(j)), _) | (_, None, Some(Block::Joint(j))) => {
+            (last, format!("no MOTION section: the file ends inside joint '{}' (file truncated?)", tree.drafts[*j].name))
+        }
+        _ => (last, "no MOTION section (file truncated?)".to_string()),
+    })
+}
+
+/// The skeleton as read so far: joints, the blocks still open, and what the next '{' opens.
+#[derive(Default)]
+struct Tree<'a> {
+    /// Line of the HIERARCHY keyword, once read.
+    hierarchy_line: Option<usize>,
+    drafts: Vec<JointDraft<'a>>,
+    joint_named: HashMap<&'a str, usize>,
+    open: Vec<Block>,
+    awaiting: Option<Opening>,
+}
+
+impl<'a> Tree<'a> {
+    /// Reads the words of line `n`; true once it has read MOTION.
+    fn read_line(&mut self, n: usize, line: &'a str, words: &[Range<usize>], warnings: &mut Vec<String>) -> Result<bool, Refusal> {
+        let mut i = 0;
+        while i < words.len() {
+            let word = &line[words[i].clone()];
+            i += 1;
+            if let Some(opening) = self.awaiting.take() {
+                self.open(opening, word, n)?;
+                continue;
+            }
+            let Some(first_hierarchy) = self.hierarchy_line else {
+                match keyword(word) {
+                    Some(Keyword::Hierarchy) => self.hierarchy_line = Some(n),
+                    Some(Keyword::Open | Keyword::Close) | None => {
+                        return Err((n, format!("not a BVH file: expected HIERARCHY on line {n}, found {}", quote(line.trim()))))
+                    }
+                    Some(_) => return Err((n, format!("{} before HIERARCHY: a BVH file starts with HIERARCHY", quote(word)))),
+                }
+                continue;
+            };
+            // OFFSET, CHANNELS and names take the rest of their line, up to a brace.
+            let rest_end = words[i..].iter().position(|w| matches!(&line[w.clone()], "{" | "}")).map_or(words.len(), |p| i + p);
+            let rest = &words[i..rest_end];
+            match keyword(word) {
+                Some(Keyword::Hierarchy) => return Err((n, format!("second HIERARCHY (the first is on line {first_hierarchy})"))),
+                Some(kind @ (Keyword::Root | Keyword::Joint)) => {
+                    let name = rest.first().zip(rest.last()).map_or("", |(a, b)| &line[a.start..b.end]);
+                    self.joint(kind == Keyword::Root, name, n)?;
+                    i = rest_end;
+                }
+                Some(Keyword::End) => {
+                    if words.get(i).and_then(|w| keyword(&line[w.clone()])) != Some(Keyword::Site) {
+                        let next = words.get(i).map_or("the end of the line".to_string(), |w| quote(&line[w.clone()]));
+                        return Err((n, format!("expected 'End Site', found 'End' and {next}")));
+                    }
+                    self.end_site(n)?;
+                    i += 1;
+                }
+                Some(Keyword::Offset) => {
+                    self.offset(line, rest, n)?;
+                    i = rest_end;
+                }
+                Some(Keyword::Channels) => {
+                    self.channels(line, rest, n)?;
+                    i = rest_end;
+                }
+                Some(Keyword::Open) => return Err((n, "unexpected '{': no ROOT, JOINT or End Site before it".into())),
+                Some(Keyword::Close) => self.close(n, warnings)?,
+                Some(Keyword::Motion) => {
+                    self.complete_at(n)?;
+                    if let Some(extra) = words.get(i) {
+                        return Err((n, format!("unexpected {} after MOTION", quote(&line[extra.clone()]))));
+                    }
+                    return Ok(true);
+                }
+                Some(Keyword::Site) | None => return Err((n, format!("unexpected {} {}", quote(word), self.place()))),
+            }
+        }
+        Ok(false)
+    }
+
+    fn describe(&self, block: &Block) -> String {
+        match block {
+            Block::Joint(j) => format!("joint '{}'", self.drafts[*j].name),
+            Block::EndSite { owner, .. } => format!("the End Site of joint '{}'", self.drafts[*owner].name),
+        }
+    }
+
+    /// Where the reader is, for "unexpected ..." messages.
+    fn place(&self) -> String {
+        match self.open.last() {
+            Some(b) => format!("in {}", self.describe(b)),
+            None if self.drafts.is_empty() => "before ROOT".to_string(),
+            None => "after the ROOT's closing '}'".to_string(),
+        }
+    }
+
+    /// `word` follows ROOT, JOINT or End Site: it must be '{'.
+    fn open(&mut self, opening: Opening, word: &str, n: usize) -> Result<(), Refusal> {
+        if word != "{" {
+            let what = match opening {
+                Opening::Joint(j) => format!("{} '{}'", if j == 0 { "ROOT" } else { "JOINT" }, self.drafts[j].name),
+                Opening::EndSite { .. } => "End Site".to_string(),
+            };
+            return Err((n, format!("expected '{{' after {what}, found {}", quote(word))));
+        }
+        self.open.push(match opening {
+            Opening::Joint(j) => Block::Joint(j),
+            Opening::EndSite { owner, line } => Block::EndSite { owner, line, offset: None },
+        });
+        Ok(())
+    }
+
+    fn joint(&mut self, is_root: bool, name: &'a str, n: usize) -> Result<(), Refusal> {
+        let kind = if is_root { "ROOT" } else { "JOINT" };
+        // A name of only ':' is a namespace separator with no name (Mixamo writes `mixamorig:Hips`).
+        if name.bytes().all(|b| b == b':') {
+            let found = if name.is_empty() { String::new() } else { format!(" (found {})", quote(name)) };
+            return Err((n, format!("{kind} without a name{found}")));
+        }
+        let quoted = quote(name);
+        let parent = match (is_root, self.open.last()) {
+            (true, None) if self.drafts.is_empty() => None,
+            (true, None) => return Err((n, format!("second ROOT {quoted} (line {n}): only one skeleton per file is supported"))),
+            (true, Some(b)) => return Err((n, format!("ROOT {quoted} inside {}: a child joint is a JOINT", self.describe(b)))),
+            (false, Some(Block::Joint(p))) => Some(*p),
+            (false, Some(b)) => return Err((n, format!("JOINT {quoted} inside {}", self.describe(b)))),
+            (false, None) if self.drafts.is_empty() => return Err((n, format!("JOINT {quoted} before ROOT"))),
+            (false, None) => return Err((n, format!("JOINT {quoted} outside the ROOT's braces (a '}}' too many above?)"))),
+        };
+        if self.open.len() >= MAX_DEPTH {
+            return Err((n, format!("joints nested more than {MAX_DEPTH} deep")));
+        }
+        let index = self.drafts.len();
+        if let Some(&other) = self.joint_named.get(name) {
+            return Err((n, format!("duplicate joint name {quoted} (also joint #{}, line {})", other + 1, self.drafts[other].line)));
+        }
+        self.joint_named.insert(name, index);
+        self.drafts.push(JointDraft { name, parent, line: n, offset: None, channels: None, end_site: None });
+        self.awaiting = Some(Opening::Joint(index));
+        Ok(())
+    }
+
+    fn end_site(&mut self, n: usize) -> Result<(), Refusal> {
+        let owner = match self.open.last() {
+            Some(Block::Joint(j)) => *j,
+            Some(b) => return Err((n, format!("End Site inside {}", self.describe(b)))),
+            None => return Err((n, "End Site outside any joint".into())),
+        };
+        self.awaiting = Some(Opening::EndSite { owner, line: n });
+        Ok(())
+    }
+
+    fn offset(&mut self, line: &str, values: &[Range<usize>], n: usize) -> Result<(), Refusal> {
+        let Some(block) = self.open.last() else {
+            return Err((n, "OFFSET outside any joint".into()));
+        };
+        let whose = self.describe(block);
+        if values.len() != 3 {
+            return Err((n, format!("OFFSET of {whose} has {} values; expected 3", values.len())));
+        }
+        let mut offset = [0.0; 3];
+        for (k, range) in values.iter().enumerate() {
+            offset[k] = read_offset_value(&line[range.clone()]).map_err(|m| (n, format!("OFFSET of {whose}: {m}")))?;
+        }
+        let slot = match self.open.last_mut() {
+            Some(Block::Joint(j)) => &mut self.drafts[*j].offset,
+            Some(Block::EndSite { offset, .. }) => offset,
+            None => unreachable!("an open block was found above"),
+        };
+        if slot.replace(offset).is_some() {
+            return Err((n, format!("second OFFSET in {whose}")));
+        }
+        Ok(())
+    }
+
+    fn channels(&mut self, line: &str, listed: &[Range<usize>], n: usize) -> Result<(), Refusal> {
+        let draft = match self.open.last() {
+            Some(Block::Joint(j)) => &mut self.drafts[*j],
+            Some(b) => return Err((n, format!("CHANNELS in {}", self.describe(b)))),
+            None => return Err((n, "CHANNELS outside any joint".into())),
+        };
+        if draft.channels.is_some() {
+            return Err((n, format!("second CHANNELS in joint '{}'", draft.name)));
+        }
+        let channels = read_channels(line, listed).map_err(|m| (n, format!("joint '{}': {m}", draft.name)))?;
+        let rotations = channels.iter().filter(|c| c.is_rotation()).count();
+        if rotations != 0 && rotations != 3 {
+            return Err((draft.line, format!("joint '{}' has {rotations} rotation channels; expected 0 or 3", draft.name)));
+        }
+        draft.channels = Some(channels);
+        Ok(())
+    }
+
+    fn close(&mut self, n: usize, warnings: &mut Vec<String>) -> Result<(), Refusal> {
+        match self.open.pop() {
+            None => Err((n, "unmatched '}'".into())),
+            Some(Block::Joint(j)) => match self.drafts[j].offset {
+                None => Err((self.drafts[j].line, format!("joint '{}' has no OFFSET", self.drafts[j].name))),
+                Some(_) => Ok(()),
+            },
+            Some(Block::EndSite { owner, line, offset }) => {
+                let owner = &mut self.drafts[owner];
+                let Some(offset) = offset else {
+                    return Err((line, format!("the End Site of joint '{}' has no OFFSET", owner.name)));
+                };
+                if owner.end_site.is_none() {
+                    owner.end_site = Some(offset);
+                } else {
+                    warnings.push(format!("line {line}: joint '{}' has a second End Site; keeping the first", owner.name));
+                }
+                Ok(())
+            }
+        }
+    }
+
+    /// MOTION on line `n`: every block must be closed and there must be a ROOT.
+    fn complete_at(&self, n: usize) -> Result<(), Refusal> {
+        if let Some(b) = self.open.last() {
+            let opened = match b {
+                Block::Joint(j) => self.drafts[*j].line,
+                Block::EndSite { line, .. } => *line,
+            };
+            return Err((n, format!("MOTION inside {} (line {opened}): a '}}' is missing", self.describe(b))));
+        }
+        if self.drafts.is_empty() {
+            return Err((n, "MOTION before any ROOT: no joints in HIERARCHY".into()));
+        }
+        Ok(())
+    }
+}
+
+/// One OFFSET component: a finite number of bone-length size.
+fn read_offset_value(word: &str) -> Result<f64, String> {
+    match word.parse::<f64>() {
+        Err(_) => Err(format!("{} is not a number", quote(word))),
+        Ok(v) if !v.is_finite() => Err(format!("{} is not finite", quote(word))),
+        Ok(v) if v.abs() > MAX_OFFSET => Err(format!("{} is beyond ±{MAX_OFFSET:e} units: not a bone length", quote(word))),
+        Ok(v) => Ok(v),
+    }
+}
+
+/// The words after CHANNELS: a count, then that many distinct channel names.
+fn read_channels(line: &str, listed: &[Range<usize>]) -> Result<Vec<Channel>, String> {
+    let Some((count, names)) = listed.split_first() else {
+        return Err("CHANNELS needs a count".into());
+    };
+    let count_word = &line[count.clone()];
+    let Ok(count) = count_word.parse::<usize>() else {
+        return Err(format!("CHANNELS needs a count, found {}", quote(count_word)));
+    };
+    if count != names.len() {
+        return Err(format!("CHANNELS says {count} but lists {}", names.len()));
+    }
+    let mut channels = Vec::with_capacity(names.len());
+    for range in names {
+        let word = &line[range.clone()];
+        let Some(channel) = Channel::from_name(word) else {
+            return Err(format!("unknown channel {}: expected Xposition, Yposition, Zposition, Xrotation, Yrotation or Zrotation", quote(word)));
+        };
+        if channels.contains(&channel) {
+            return Err(format!("CHANNELS lists {} twice", channel.name()));
+        }
+        channels.push(channel);
+    }
+    Ok(channels)
+}
+
+/// The joints with their first channel indices; refuses a skeleton with no channels at all.
+fn finish_joints(drafts: Vec<JointDraft<'_>>) -> Result<Vec<Joint>, Refusal> {
+    let root_line = drafts.first().map_or(1, |d| d.line);
+    let mut first_channel = 0;
+    let joints: Vec<Joint> = drafts
+        .into_iter()
+        .map(|d| {
+            let joint = Joint {
+                name: d.name.to_string(),
+                parent: d.parent,
+                offset: d.offset.unwrap_or_default(),
+                channels: d.channels.unwrap_or_default(),
+                first_channel,
+                end_site: d.end_site,
+            };
+            first_channel += joint.channels.len();
+            joint
+        })
+        .collect();
+    if first_channel == 0 {
+        return Err((root_line, "the HIERARCHY declares no channels: there is no motion to read".into()));
+    }
+    Ok(joints)
+}
+
+/// The value after a header label such as `Frames:` or `Frame Time:`, words in any case and
+/// spacing; None when the line is not that header.
+fn header_value<'a>(line: &'a str, label: &[&str]) -> Option<&'a str> {
+    let mut rest = line;
+    for word in label {
+        rest = rest.trim_start();
+        let head = rest.as_bytes().get(..word.len())?;
+        if !head.eq_ignore_ascii_case(word.as_bytes()) {
+            return None;
+        }
+        rest = &rest[word.len()..];
+    }
+    Some(rest.trim_start().strip_prefix(':')?.trim())
+}
+
+/// Reads the lines after MOTION: `Frames:`, `Frame Time:` and the frame lines. Returns the frame
+/// time (seconds) and the motion, row-major.
+fn read_motion(lines: &mut Lines<'_>, num_channels: usize, warnings: &mut Vec<String>) -> Result<(f64, Vec<f64>), Refusal> {
+    let motion_line = lines.number;
+    let (frames_at, frames_line) = lines.next_with_content().ok_or((motion_line, "MOTION has no 'Frames:' line".to_string()))?;
+    let frames: usize = header_value(frames_line, &["frames"])
+        .and_then(|v| v.parse().ok())
+        .ok_or((frames_at, format!("expected 'Frames: N' (a whole number), found {}", quote(frames_line.trim()))))?;
+    let (time_at, time_line) = lines.next_with_content().ok_or((frames_at, "no 'Frame Time:' line after 'Frames:'".to_string()))?;
+    let time_text = header_value(time_line, &["frame", "time"])
+        .ok_or((time_at, format!("expected 'Frame Time: seconds', found {}", quote(time_line.trim()))))?;
+    let frame_time = read_frame_time(time_text).map_err(|m| (time_at, m))?;
     if frames == 0 {
-        return Err((fl, "MOTION has 0 frames".into()));
+        return Err((frames_at, "MOTION has 0 frames".into()));
     }
-    let mut seen = 0usize;
-    let mut last = tl;
-    let mut motion = Vec::with_capacity(frames * channels_declared);
-    for (n, line) in lines {
-        if line.trim().is_empty() {
+    // `Frames:` is untrusted. A value takes at least a digit and a separator, so the rest of the
+    // file bounds how many can follow: a count within it is reserved at once, one beyond it
+    // reserves nothing and the reading below fails on the file's last line.
+    let values_possible = lines.bytes_left() / 2 + 1;
+    let reserve = frames.checked_mul(num_channels).filter(|&n| n <= values_possible).unwrap_or(0);
+    let mut motion = Vec::with_capacity(reserve);
+    let mut seen = 0;
+    while seen < frames {
+        let Some((n, line)) = lines.next() else {
+            return Err((lines.last_content, format!("'Frames: {frames}' but {seen} frame lines follow (file truncated?)")));
+        };
+        if line.bytes().all(|b| b.is_ascii_whitespace()) {
             continue;
         }
-        last = n;
-        let mut count = 0;
-        for (c, v) in line.split_whitespace().enumerate() {
-            count += 1;
-            match v.parse::<f64>() {
-                Ok(x) if x.is_finite() => motion.push(x),
-                Ok(_) => return Err((n, format!("value {} of frame {seen} is '{v}' (not finite)", c + 1))),
-                Err(_) => return Err((n, format!("value {} of frame {seen} is '{v}', not a number", c + 1))),
-            }
-        }
-        if count != channels_declared {
-            return Err((n, format!("frame {seen} has {count} values, the HIERARCHY has {channels_declared} channels")));
-        }
+        read_frame_line(line, n, seen, num_channels, &mut motion)?;
         seen += 1;
     }
-    if seen != frames {
-        return Err((last, format!("'Frames: {frames}' but {seen} frame lines follow (file truncated?)")));
+    read_after_last_frame(lines, frames, warnings)?;
+    Ok((frame_time, motion))
+}
+
+fn read_frame_time(text: &str) -> Result<f64, String> {
+    let Ok(t) = text.parse::<f64>() else {
+        return Err(format!("expected 'Frame Time: seconds', found {}", quote(text)));
+    };
+    if !(t.is_finite() && t > 0.0) {
+        return Err(format!("frame time must be a positive number of seconds, found {}", quote(text)));
     }
-    Ok(Header { frame_time, channels_declared, motion_line, motion_offset, joint_names, motion, joint_lines })
+    if t > *FRAME_TIME_RANGE.end() {
+        return Err(if t < 1000.0 {
+            format!("frame time {text} s (did you mean {text} ms?): a frame lasts at most 1 s")
+        } else {
+            format!("frame time {} s: a frame lasts at most 1 s", quote(text))
+        });
+    }
+    if t < *FRAME_TIME_RANGE.start() {
+        return Err(format!("frame time {} s is over {} frames per second", quote(text), 1.0 / FRAME_TIME_RANGE.start()));
+    }
+    Ok(t)
+}
+
+/// Appends one frame line's values to `motion`.
+fn read_frame_line(line: &str, n: usize, frame: usize, num_channels: usize, motion: &mut Vec<f64>) -> Result<(), Refusal> {
+    let mut count = 0;
+    for word in line.split_ascii_whitespace() {
+        count += 1;
+        match word.parse::<f64>() {
+            Ok(v) if v.is_finite() => motion.push(v),
+            Ok(_) => return Err((n, format!("value {count} of frame {frame} is {} (not finite)", quote(word)))),
+            Err(_) => return Err((n, format!("value {count} of frame {frame} is {}, not a number", quote(word)))),
+        }
+    }
+    if count != num_channels {
+        return Err((n, format!("frame {frame} has {count} values, the HIERARCHY has {num_channels} channels")));
+    }
+    Ok(())
+}
+
+/// What follows the declared frames. One more frame line is a common off-by-one (warned, dropped);
+/// more is an error. The first line that is not a frame line (a Second Life key list, notes) and
+/// everything after it is ignored, with a warning.
+fn read_after_last_frame(lines: &mut Lines<'_>, frames: usize, warnings: &mut Vec<String>) -> Result<(), Refusal> {
+    let mut extra_frame_lines = 0;
+    let mut last_extra = 0;
+    for (n, line) in lines.by_ref() {
+        let Some(first) = line.split_ascii_whitespace().next() else {
+            continue;
+        };
+        if first.starts_with(|c: char| c.is_ascii_digit() || matches!(c, '-' | '+' | '.')) {
+            extra_frame_lines += 1;
+            last_extra = n;
+            continue;
+        }
+        warnings.push(format!("line {n}: ignoring the text after the last frame, from {}", quote(line.trim())));
+        break;
+    }
+    match extra_frame_lines {
+        0 => Ok(()),
+        1 => {
+            warnings.push(format!("line {last_extra}: one more frame line than 'Frames: {frames}' says; using {frames}"));
+            Ok(())
+        }
+        extra => Err((last_extra, format!("'Frames: {frames}' but {} frame lines follow", frames + extra))),
+    }
 }
