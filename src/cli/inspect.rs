@@ -44,6 +44,9 @@ pub fn inspect(a: &InspectArgs) -> Result<()> {
     if let Some(s) = &shot.sidecar {
         println!("sidecar:    {}", s.origin.display());
     }
+    for w in &shot.warnings {
+        println!("warning:    {w}");
+    }
     if blocking.dense && shot.sidecar.as_ref().and_then(|s| s.keys.as_ref()).is_none() {
         let frames: Vec<String> = blocking.keys.iter().map(|k| k.frame.to_string()).collect();
         println!("keys:       none detected: every frame differs (dense mocap or a spline export).");

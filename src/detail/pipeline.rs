@@ -47,6 +47,8 @@ pub struct Shot {
     pub blocking: Blocking,
     /// The file on the canonical body at its own frame rate.
     pub canonical: CanonicalMotion,
+    /// What the reader accepted but the user should know ("line 205: one more frame line ...").
+    pub warnings: Vec<String>,
 }
 
 impl Shot {
@@ -69,7 +71,7 @@ impl Shot {
     }
 
     fn parse_inner(path: &Path, bvh_bytes: &[u8], sidecar_bytes: Option<&[u8]>) -> Result<Shot> {
-        let mut bvh = Bvh::parse(bvh_bytes, path)?;
+        let (mut bvh, warnings) = Bvh::parse_with_warnings(bvh_bytes, path)?;
         let sidecar = match sidecar_bytes {
             Some(b) => Some(Sidecar::parse_bytes(b, &Sidecar::path_for(path), &bvh.joint_names(), bvh.num_frames())?),
             None => None,
@@ -102,7 +104,7 @@ impl Shot {
         if let (Some(s), None) = (&sidecar, sidecar.as_ref().and_then(|s| s.keys.as_ref())) {
             s.check_detected_keys(&blocking.keys.iter().map(|k| k.frame).collect::<Vec<_>>())?;
         }
-        Ok(Shot { path: path.to_owned(), bvh, sidecar, mapping, blocking, canonical })
+        Ok(Shot { path: path.to_owned(), bvh, sidecar, mapping, blocking, canonical, warnings })
     }
 
     /// Chooses the keys again by `spec` (the command line's `--keys`).
@@ -423,7 +425,8 @@ fn detail_checked(prior: &Prior, shot: &Shot, opts: &DetailOptions, progress: &m
             }
         })
         .collect();
-    let warnings = placement_warnings(&key_reports);
+    let mut warnings = shot.warnings.clone();
+    warnings.extend(placement_warnings(&key_reports));
 
     let whole_jitter = metrics::jitter(&model_rate);
     let seam_jitter_ratio = seam_jitter_ratio(&model_rate, &seams);

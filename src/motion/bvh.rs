@@ -241,8 +241,10 @@ impl Bvh {
 /// Decides how this file's position channels are meant, from its first frame:
 /// - non-root joints with position channels whose values equal their OFFSETs (every joint keyed,
 ///   as Bandai, SMPL and MakeHuman exports and Blender's exporter write) mean translations;
-/// - a root with a non-zero OFFSET whose position channel lies near that OFFSET (the rest position
-///   written twice) means a translation: added, the character would stand on twice its height.
+/// - a root with position channels and an OFFSET along Y or Z (its rest height) is read the way
+///   that stands frame 0 nearest the floor: an exporter that writes the rest position into OFFSET
+///   and the absolute position into the channel means a translation (added, the character would
+///   float at twice its height), one that writes a displacement means an addition.
 ///
 /// Anything else keeps the classic reading (OFFSET + channel).
 pub fn detect_position_reading(bvh: &Bvh) -> PositionReading {
@@ -279,15 +281,58 @@ pub fn detect_position_reading(bvh: &Bvh) -> PositionReading {
     if equal > 0 && equal >= differ {
         return PositionReading::Translation;
     }
-    for root in bvh.joints.iter().filter(|j| j.parent.is_none()) {
-        let length = crate::motion::kinematics::norm(root.offset);
-        if let Some(p) = channel_position(root) {
-            if length > 1e-6 && crate::motion::kinematics::norm(crate::motion::kinematics::sub(p, root.offset)) < 0.25 * length {
-                return PositionReading::Translation;
-            }
+    // A root with position channels and a non-zero OFFSET: added or not, the whole body moves by
+    // that OFFSET. Take the reading that stands frame 0 nearest the floor (the lowest joint along
+    // the OFFSET's main axis nearest 0), not the one that floats it or sinks it.
+    for (r, root) in bvh.joints.iter().enumerate().filter(|(_, j)| j.parent.is_none()) {
+        if channel_position(root).is_none() || crate::motion::kinematics::norm(root.offset) < 1e-6 {
+            continue;
+        }
+        let axis = (0..3).max_by(|&a, &b| root.offset[a].abs().total_cmp(&root.offset[b].abs())).unwrap_or(1);
+        if axis == 0 {
+            continue; // X is never up: a sideways OFFSET says nothing about the floor
+        }
+        let lowest = |reading: PositionReading| -> f64 {
+            let pos = frame0_positions(bvh, reading, r);
+            pos.iter().map(|p| p[axis] * root.offset[axis].signum()).fold(f64::INFINITY, f64::min)
+        };
+        let (t, o) = (lowest(PositionReading::Translation), lowest(PositionReading::Offset));
+        if t.is_finite() && o.is_finite() && t.abs() < o.abs() {
+            return PositionReading::Translation;
         }
     }
     PositionReading::Offset
+}
+
+/// Joint positions at frame 0 when the root `root`'s position channels are read as `reading`
+/// (every other joint's as the offset reading: only the root is in question here).
+fn frame0_positions(bvh: &Bvh, reading: PositionReading, root: usize) -> Vec<[f64; 3]> {
+    use crate::motion::kinematics::{euler_to_mat, forward_kinematics, IDENTITY};
+    let row = bvh.frame(0);
+    let mut rots = Vec::with_capacity(bvh.joints.len());
+    let mut trans = Vec::with_capacity(bvh.joints.len());
+    for (i, j) in bvh.joints.iter().enumerate() {
+        let mut t = j.offset;
+        let mut angles = [0.0; 3];
+        let mut k = 0;
+        for (c, ch) in j.channels.iter().enumerate() {
+            let v = row[j.first_channel + c];
+            if ch.is_rotation() {
+                if k < 3 {
+                    angles[k] = v;
+                }
+                k += 1;
+            } else if i == root && reading == PositionReading::Translation {
+                t[ch.axis()] = v;
+            } else {
+                t[ch.axis()] += v;
+            }
+        }
+        rots.push(j.rotation_order().map_or(IDENTITY, |order| euler_to_mat(order, angles)));
+        trans.push(t);
+    }
+    let parents: Vec<Option<usize>> = bvh.joints.iter().map(|j| j.parent).collect();
+    forward_kinematics(&parents, &rots, &trans).1
 }
 
 fn clean_zero(v: f64) -> f64 {

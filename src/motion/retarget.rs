@@ -368,6 +368,25 @@ impl RigMapping {
                 }
             }
         };
+        let mut bind_local = bind_local;
+        // A root rotation that stands every animated frame up along another axis than the bind
+        // pose's spine (a Y-up skeleton turned Z-up): turn the bind pose the same way first, so
+        // bind rotations and bone alignments are measured as the animation holds the body.
+        if overrides.up.is_none() {
+            if let Some(up) = animated_up(bvh, &map) {
+                let w0 = pose_world(bind_bvh, bind_local.clone());
+                let (_, spine) = snap_axis(sub(w0.pos[src(&map, "neck")], w0.pos[src(&map, "hip")]), None);
+                if spine != up {
+                    let turn = rotation_between(spine, up);
+                    for (j, joint) in bind_bvh.joints.iter().enumerate() {
+                        if joint.parent.is_none() {
+                            bind_local.0[j] = mat_mul(&turn, &bind_local.0[j]);
+                            bind_local.1[j] = mat_vec(&turn, bind_local.1[j]);
+                        }
+                    }
+                }
+            }
+        }
         let bind_local_rot = bind_local.0.clone();
         let bw = pose_world(bind_bvh, bind_local);
         if !legs_down(&map, &bw) {

@@ -28,7 +28,7 @@ pub fn synthetic_motion(take: u64, frames: usize, fps: f64) -> CanonicalMotion {
     let mut rng = ChaCha8Rng::seed_from_u64(take);
     let omega = rng.gen_range(4.0..8.0);
     let amp: Vec<(f64, f64, f64, f64)> =
-        (0..NUM_JOINTS).map(|_| (rng.gen_range(10.0..30.0), rng.gen_range(0.0..6.28), rng.gen_range(0.0..10.0), rng.gen_range(0.0..6.28))).collect();
+        (0..NUM_JOINTS).map(|_| (rng.gen_range(10.0..30.0), rng.gen_range(0.0..std::f64::consts::TAU), rng.gen_range(0.0..10.0), rng.gen_range(0.0..std::f64::consts::TAU))).collect();
     let turn = rng.gen_range(-20.0..20.0);
     let speed = omega * 20.0;
     let mut rot = Vec::with_capacity(frames);
