@@ -522,9 +522,12 @@ fn check_synthetic(label: &str, bvh: &Bvh, convention: &str, up: char, overrides
     }
     check_canonical_round_trip(label, bvh, &mapping);
     let m = mapping.to_canonical(bvh);
-    // Leg-length scaling: a 1.0 m high hip on 0.89 m legs is ~92 cm on the canonical body.
+    // Vertical scaling by hip-to-sole height keeps the feet on the floor: the rig's hip stands
+    // 1.0 m above its soles, so on the canonical body it stands at the canonical hip-to-sole
+    // height (83 cm), whatever the rig's leg length (0.89 m here; leg-length scaling gave ~92 cm
+    // and floated the feet).
     for f in 0..m.len() {
-        assert!((85.0..=100.0).contains(&m.root[f][1]), "{label}: frame {f}: canonical hip height {} cm", m.root[f][1]);
+        assert!((80.0..=86.0).contains(&m.root[f][1]), "{label}: frame {f}: canonical hip height {} cm", m.root[f][1]);
     }
     // Frame 0 is the rest pose: the arms hang at 45 degrees (A-pose), not along the shoulders.
     let (_, p) = m.world(0);
