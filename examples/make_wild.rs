@@ -23,13 +23,10 @@ use std::path::Path;
 
 use unblock::motion::bvh::{Bvh, Channel};
 use unblock::motion::kinematics::{
-    add, axis_rotation, forward_kinematics, mat_mul, mat_to_euler, mat_vec, scale, sub, transpose,
-    Mat3, Vec3, IDENTITY,
+    add, axis_rotation, forward_kinematics, mat_mul, mat_to_euler, mat_vec, scale, sub, transpose, Mat3, Vec3, IDENTITY,
 };
 use unblock::motion::pose::bvh_local_pose;
-use unblock::motion::skeleton::{
-    bone_child, index_of, template_bvh, CANONICAL, NUM_JOINTS, REST_HIP_HEIGHT_CM,
-};
+use unblock::motion::skeleton::{bone_child, index_of, template_bvh, CANONICAL, NUM_JOINTS, REST_HIP_HEIGHT_CM};
 
 const OUT: &str = "tests/data/wild";
 
@@ -50,12 +47,7 @@ struct KeyPose {
 /// not follow deep crouches (measured: a 25 cm crouch key came out with the hips 20 cm too high;
 /// the jump sample's 22 cm crouch key is not followed either).
 const KEYS: [KeyPose; 4] = [
-    KeyPose {
-        t: 0.0,
-        forward: 0.0,
-        yaw: 0.0,
-        joints: &[("lShldr", [-70.0, 0.0, 0.0]), ("rShldr", [70.0, 0.0, 0.0])],
-    },
+    KeyPose { t: 0.0, forward: 0.0, yaw: 0.0, joints: &[("lShldr", [-70.0, 0.0, 0.0]), ("rShldr", [70.0, 0.0, 0.0])] },
     KeyPose {
         t: 0.45,
         forward: 4.0,
@@ -92,20 +84,13 @@ const KEYS: [KeyPose; 4] = [
         t: 1.45,
         forward: 40.0,
         yaw: 35.0,
-        joints: &[
-            ("lShldr", [-70.0, 0.0, 0.0]),
-            ("rShldr", [70.0, 0.0, 0.0]),
-            ("head", [0.0, -10.0, 15.0]),
-        ],
+        joints: &[("lShldr", [-70.0, 0.0, 0.0]), ("rShldr", [70.0, 0.0, 0.0]), ("head", [0.0, -10.0, 15.0])],
     },
 ];
 
 /// Z X Y angles of a joint in a key (zero where the key leaves it at rest).
 fn key_angles(k: &KeyPose, joint: &str) -> [f64; 3] {
-    k.joints
-        .iter()
-        .find(|(j, _)| *j == joint)
-        .map_or([0.0; 3], |(_, a)| *a)
+    k.joints.iter().find(|(j, _)| *j == joint).map_or([0.0; 3], |(_, a)| *a)
 }
 
 /// World positions of the foot joints and their End Sites (toes) of a template frame.
@@ -117,10 +102,7 @@ fn foot_points(bvh: &Bvh, f: usize) -> Vec<Vec3> {
     for name in ["lFoot", "rFoot"] {
         let j = index_of(name).unwrap();
         out.push(pos[j]);
-        out.push(add(
-            pos[j],
-            mat_vec(&rot[j], CANONICAL[j].end_site.unwrap()),
-        ));
+        out.push(add(pos[j], mat_vec(&rot[j], CANONICAL[j].end_site.unwrap())));
     }
     out
 }
@@ -130,20 +112,13 @@ fn foot_points(bvh: &Bvh, f: usize) -> Vec<Vec3> {
 /// foot point is as high as in the rest pose.
 fn template_motion(frames: usize, fps: f64, dense: bool) -> Bvh {
     let mut bvh = template_bvh(frames, fps);
-    let rest_low = foot_points(&bvh, 0)
-        .iter()
-        .map(|p| p[1])
-        .fold(f64::INFINITY, f64::min);
+    let rest_low = foot_points(&bvh, 0).iter().map(|p| p[1]).fold(f64::INFINITY, f64::min);
     let key_frame = |k: &KeyPose| (k.t * fps).round() as usize;
     for f in 0..frames {
-        let i = KEYS
-            .iter()
-            .rposition(|k| key_frame(k) <= f)
-            .expect("a key at frame 0");
+        let i = KEYS.iter().rposition(|k| key_frame(k) <= f).expect("a key at frame 0");
         let (a, b, w) = match (dense, KEYS.get(i + 1)) {
             (true, Some(next)) => {
-                let x = (f - key_frame(&KEYS[i])) as f64
-                    / (key_frame(next) - key_frame(&KEYS[i])) as f64;
+                let x = (f - key_frame(&KEYS[i])) as f64 / (key_frame(next) - key_frame(&KEYS[i])) as f64;
                 (&KEYS[i], next, x * x * (3.0 - 2.0 * x))
             }
             _ => (&KEYS[i], &KEYS[i], 0.0),
@@ -165,10 +140,7 @@ fn template_motion(frames: usize, fps: f64, dense: bool) -> Bvh {
             }
         }
         // With the hips at 0: the lowest foot point as high above the floor as at rest.
-        let low = foot_points(&bvh, f)
-            .iter()
-            .map(|p| p[1])
-            .fold(f64::INFINITY, f64::min);
+        let low = foot_points(&bvh, f).iter().map(|p| p[1]).fold(f64::INFINITY, f64::min);
         bvh.frame_mut(f)[1] = rest_low - low;
     }
     bvh
@@ -192,28 +164,17 @@ fn motion_of(bvh: &Bvh) -> Motion {
         rot.push(world);
         hip.push(pos[0]);
     }
-    Motion {
-        fps: bvh.fps(),
-        rot,
-        hip,
-    }
+    Motion { fps: bvh.fps(), rot, hip }
 }
 
 // ---------------------------------------------------------------------------------------------
 // rigs
 
-const SIDES: [(&str, &str, &str); 5] = [
-    ("{Side}", "Left", "Right"),
-    ("{side}", "left", "right"),
-    ("{SIDE}", "LEFT", "RIGHT"),
-    ("{S}", "L", "R"),
-    ("{s}", "l", "r"),
-];
+const SIDES: [(&str, &str, &str); 5] =
+    [("{Side}", "Left", "Right"), ("{side}", "left", "right"), ("{SIDE}", "LEFT", "RIGHT"), ("{S}", "L", "R"), ("{s}", "l", "r")];
 
 fn sided(text: &str, left: bool) -> String {
-    SIDES.iter().fold(text.to_string(), |t, (tok, l, r)| {
-        t.replace(tok, if left { l } else { r })
-    })
+    SIDES.iter().fold(text.to_string(), |t, (tok, l, r)| t.replace(tok, if left { l } else { r }))
 }
 
 struct RigJoint {
@@ -238,11 +199,8 @@ fn canonical_rest() -> Vec<Vec3> {
 /// Parses a rig tree (see the module doc) into joints with rest positions and End Sites.
 fn rig(tree: &str) -> Vec<RigJoint> {
     // (depth, name, plays, placed) with side blocks expanded.
-    let lines: Vec<(usize, &str)> = tree
-        .lines()
-        .filter(|l| !l.trim().is_empty())
-        .map(|l| ((l.len() - l.trim_start().len()) / 2, l.trim()))
-        .collect();
+    let lines: Vec<(usize, &str)> =
+        tree.lines().filter(|l| !l.trim().is_empty()).map(|l| ((l.len() - l.trim_start().len()) / 2, l.trim())).collect();
     let mut expanded: Vec<(usize, String)> = Vec::new();
     let mut i = 0;
     while i < lines.len() {
@@ -252,9 +210,7 @@ fn rig(tree: &str) -> Vec<RigJoint> {
             i += 1;
             continue;
         }
-        let end = (i + 1..lines.len())
-            .find(|&k| lines[k].0 <= d)
-            .unwrap_or(lines.len());
+        let end = (i + 1..lines.len()).find(|&k| lines[k].0 <= d).unwrap_or(lines.len());
         for left in [true, false] {
             expanded.extend(lines[i..end].iter().map(|&(d, t)| (d, sided(t, left))));
         }
@@ -268,40 +224,26 @@ fn rig(tree: &str) -> Vec<RigJoint> {
     for (d, text) in &expanded {
         let (text, at) = match text.split_once('@') {
             Some((t, p)) => {
-                let v: Vec<f64> = p
-                    .split(',')
-                    .map(|x| x.trim().parse().expect("@x,y,z"))
-                    .collect();
+                let v: Vec<f64> = p.split(',').map(|x| x.trim().parse().expect("@x,y,z")).collect();
                 (t.trim(), Some([v[0], v[1], v[2]]))
             }
             None => (text.as_str(), None),
         };
         let (name, plays) = match text.split_once(" = ") {
-            Some((n, c)) => (
-                n.trim(),
-                Some(index_of(c.trim()).unwrap_or_else(|| panic!("{c} is not a canonical joint"))),
-            ),
+            Some((n, c)) => (n.trim(), Some(index_of(c.trim()).unwrap_or_else(|| panic!("{c} is not a canonical joint")))),
             None => (text.trim(), None),
         };
         while stack.last().is_some_and(|&s| depth_of[s] >= *d) {
             stack.pop();
         }
         let parent = stack.last().copied();
-        joints.push(RigJoint {
-            name: name.to_string(),
-            parent,
-            plays,
-            rest: [0.0; 3],
-            end_site: None,
-        });
+        joints.push(RigJoint { name: name.to_string(), parent, plays, rest: [0.0; 3], end_site: None });
         placed.push(at);
         depth_of.push(*d);
         stack.push(joints.len() - 1);
     }
     let n = joints.len();
-    let children = |j: usize, joints: &[RigJoint]| -> Vec<usize> {
-        (0..n).filter(|&c| joints[c].parent == Some(j)).collect()
-    };
+    let children = |j: usize, joints: &[RigJoint]| -> Vec<usize> { (0..n).filter(|&c| joints[c].parent == Some(j)).collect() };
     // The nearest joints playing a canonical joint below j, and how many extras lead to each.
     fn nearest_mapped(j: usize, joints: &[RigJoint], out: &mut Vec<(usize, usize)>, extras: usize) {
         for c in (0..joints.len()).filter(|&c| joints[c].parent == Some(j)) {
@@ -323,30 +265,13 @@ fn rig(tree: &str) -> Vec<RigJoint> {
             let from = joints[p].rest;
             match below.as_slice() {
                 // An extra link of a chain: evenly spaced towards the mapped joint below it.
-                [(d, extras)] => add(
-                    from,
-                    scale(
-                        sub(canon[joints[*d].plays.unwrap()], from),
-                        1.0 / (*extras as f64 + 1.0),
-                    ),
-                ),
+                [(d, extras)] => add(from, scale(sub(canon[joints[*d].plays.unwrap()], from), 1.0 / (*extras as f64 + 1.0))),
                 [] => match joints[p].plays {
                     // A leaf: the parent's End Site (toes, finger tips, head top), else halfway
                     // along the parent's bone (twist bones), else a little past the parent.
-                    Some(c) if CANONICAL[c].end_site.is_some() => {
-                        add(from, CANONICAL[c].end_site.unwrap())
-                    }
-                    Some(c) => add(
-                        from,
-                        scale(sub(canon[bone_child(c).unwrap_or(c)], from), 0.5),
-                    ),
-                    None => add(
-                        from,
-                        scale(
-                            sub(from, joints[p].parent.map_or([0.0; 3], |g| joints[g].rest)),
-                            0.5,
-                        ),
-                    ),
+                    Some(c) if CANONICAL[c].end_site.is_some() => add(from, CANONICAL[c].end_site.unwrap()),
+                    Some(c) => add(from, scale(sub(canon[bone_child(c).unwrap_or(c)], from), 0.5)),
+                    None => add(from, scale(sub(from, joints[p].parent.map_or([0.0; 3], |g| joints[g].rest)), 0.5)),
                 },
                 // A joint several chains hang from (iClone's pelvis): on its parent.
                 _ => from,
@@ -359,9 +284,7 @@ fn rig(tree: &str) -> Vec<RigJoint> {
         if !children(j, &joints).is_empty() {
             continue;
         }
-        let bone = joints[j]
-            .parent
-            .map_or([0.0, 10.0, 0.0], |p| sub(joints[j].rest, joints[p].rest));
+        let bone = joints[j].parent.map_or([0.0, 10.0, 0.0], |p| sub(joints[j].rest, joints[p].rest));
         joints[j].end_site = Some(match joints[j].plays {
             Some(c) if CANONICAL[c].end_site.is_some() => CANONICAL[c].end_site.unwrap(),
             // A mapped joint ending its chain (a headless neck): up to where the next would be.
@@ -465,10 +388,7 @@ struct DocJoint {
 const POSITIONS: [Channel; 3] = [Channel::Xposition, Channel::Yposition, Channel::Zposition];
 
 fn rotation_channels(order: [usize; 3]) -> Vec<Channel> {
-    order
-        .iter()
-        .map(|a| [Channel::Xrotation, Channel::Yrotation, Channel::Zrotation][*a])
-        .collect()
+    order.iter().map(|a| [Channel::Xrotation, Channel::Yrotation, Channel::Zrotation][*a]).collect()
 }
 
 /// The motion on a rig, encoded as `e` says.
@@ -480,11 +400,7 @@ fn encode(tree: &str, e: &Encoding) -> Doc {
         World::YUp => IDENTITY,
         World::ZUp | World::RootTurnsToZUp => axis_rotation(0, 90.0),
     };
-    let baked = if e.world == World::ZUp {
-        turn
-    } else {
-        IDENTITY
-    };
+    let baked = if e.world == World::ZUp { turn } else { IDENTITY };
     let bake = |v: Vec3| mat_vec(&baked, scale(v, k));
     let root = &joints[0];
     let mut doc_joints = Vec::new();
@@ -497,18 +413,8 @@ fn encode(tree: &str, e: &Encoding) -> Doc {
         if r.parent.is_none() || e.positions_everywhere {
             channels.extend(POSITIONS);
         }
-        channels.extend(rotation_channels(if j == 0 {
-            e.root_order
-        } else {
-            e.order
-        }));
-        doc_joints.push(DocJoint {
-            name: r.name.clone(),
-            parent: r.parent,
-            offset,
-            channels,
-            end_site: r.end_site.map(bake),
-        });
+        channels.extend(rotation_channels(if j == 0 { e.root_order } else { e.order }));
+        doc_joints.push(DocJoint { name: r.name.clone(), parent: r.parent, offset, channels, end_site: r.end_site.map(bake) });
     }
     let mut rows = Vec::new();
     for f in 0..e.frames {
@@ -526,16 +432,8 @@ fn encode(tree: &str, e: &Encoding) -> Doc {
             if j == 0 {
                 // Where the root is: the hips, or a joint above them placed so the hips are.
                 let hip = add(scale(motion.hip[f], e.body_scale), e.shift);
-                let rest_hip = joints
-                    .iter()
-                    .find(|x| x.plays == Some(0))
-                    .expect("a joint plays the hips")
-                    .rest;
-                let at = if root.plays == Some(0) {
-                    hip
-                } else {
-                    sub(hip, scale(sub(rest_hip, root.rest), e.body_scale))
-                };
+                let rest_hip = joints.iter().find(|x| x.plays == Some(0)).expect("a joint plays the hips").rest;
+                let at = if root.plays == Some(0) { hip } else { sub(hip, scale(sub(rest_hip, root.rest), e.body_scale)) };
                 let at = mat_vec(&turn, scale(at, e.units_per_cm));
                 let offset = doc_joints[0].offset;
                 row.extend_from_slice(&match e.root_channel {
@@ -545,20 +443,12 @@ fn encode(tree: &str, e: &Encoding) -> Doc {
             } else if e.positions_everywhere {
                 row.extend_from_slice(&doc_joints[j].offset);
             }
-            row.extend_from_slice(&mat_to_euler(
-                if j == 0 { e.root_order } else { e.order },
-                &local,
-            ));
+            row.extend_from_slice(&mat_to_euler(if j == 0 { e.root_order } else { e.order }, &local));
         }
         rows.push(row);
     }
     let decimals = if e.units_per_cm < 0.1 { 4 } else { 2 };
-    Doc {
-        joints: doc_joints,
-        frame_time: 1.0 / motion.fps,
-        rows,
-        decimals,
-    }
+    Doc { joints: doc_joints, frame_time: 1.0 / motion.fps, rows, decimals }
 }
 
 /// The template rig itself (Daz names, its own channels), stepped.
@@ -567,20 +457,9 @@ fn template_doc(fps: f64, frames: usize) -> Doc {
     let joints = bvh
         .joints
         .iter()
-        .map(|j| DocJoint {
-            name: j.name.clone(),
-            parent: j.parent,
-            offset: j.offset,
-            channels: j.channels.clone(),
-            end_site: j.end_site,
-        })
+        .map(|j| DocJoint { name: j.name.clone(), parent: j.parent, offset: j.offset, channels: j.channels.clone(), end_site: j.end_site })
         .collect();
-    Doc {
-        joints,
-        frame_time: bvh.frame_time,
-        rows: (0..frames).map(|f| bvh.frame(f).to_vec()).collect(),
-        decimals: 2,
-    }
+    Doc { joints, frame_time: bvh.frame_time, rows: (0..frames).map(|f| bvh.frame(f).to_vec()).collect(), decimals: 2 }
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -637,12 +516,7 @@ fn e_num(v: f64, decimals: usize, upper: bool) -> String {
     let s = format!("{v:e}");
     let (mantissa, exp) = s.split_once('e').unwrap();
     let exp: i32 = exp.parse().unwrap();
-    format!(
-        "{mantissa}{}{}{:02}",
-        if upper { 'E' } else { 'e' },
-        if exp < 0 { '-' } else { '+' },
-        exp.abs()
-    )
+    format!("{mantissa}{}{}{:02}", if upper { 'E' } else { 'e' }, if exp < 0 { '-' } else { '+' }, exp.abs())
 }
 
 fn text(doc: &Doc, s: &Style) -> String {
@@ -655,72 +529,30 @@ fn text(doc: &Doc, s: &Style) -> String {
         }
     };
     // Offsets with a capital E, as some exporters write the hierarchy and motion differently.
-    let vec = |v: &Vec3| {
-        v.iter()
-            .map(|x| {
-                if s.e_notation {
-                    e_num(*x, d, true)
-                } else {
-                    num(*x, d)
-                }
-            })
-            .collect::<Vec<_>>()
-            .join(s.sep)
-    };
+    let vec = |v: &Vec3| v.iter().map(|x| if s.e_notation { e_num(*x, d, true) } else { num(*x, d) }).collect::<Vec<_>>().join(s.sep);
     let mut out = String::new();
     if s.bom {
         out.push('\u{feff}');
     }
     out.push_str("HIERARCHY");
     out.push_str(s.eol);
-    fn joint(
-        doc: &Doc,
-        s: &Style,
-        j: usize,
-        depth: usize,
-        out: &mut String,
-        vec: &dyn Fn(&Vec3) -> String,
-    ) {
+    fn joint(doc: &Doc, s: &Style, j: usize, depth: usize, out: &mut String, vec: &dyn Fn(&Vec3) -> String) {
         let ind = s.indent.repeat(depth);
         let dj = &doc.joints[j];
         let kw = if dj.parent.is_none() { "ROOT" } else { "JOINT" };
-        let names: Vec<String> = dj
-            .channels
-            .iter()
-            .map(|c| {
-                if s.lowercase {
-                    c.name().to_lowercase()
-                } else {
-                    c.name().to_string()
-                }
-            })
-            .collect();
+        let names: Vec<String> =
+            dj.channels.iter().map(|c| if s.lowercase { c.name().to_lowercase() } else { c.name().to_string() }).collect();
         let eol = s.eol;
         let sep = s.sep;
         out.push_str(&format!("{ind}{kw} {}{eol}{ind}{{{eol}", dj.name));
-        out.push_str(&format!(
-            "{ind}{}OFFSET{sep}{}{eol}",
-            s.indent,
-            vec(&dj.offset)
-        ));
-        out.push_str(&format!(
-            "{ind}{}CHANNELS{sep}{}{sep}{}{eol}",
-            s.indent,
-            names.len(),
-            names.join(sep)
-        ));
+        out.push_str(&format!("{ind}{}OFFSET{sep}{}{eol}", s.indent, vec(&dj.offset)));
+        out.push_str(&format!("{ind}{}CHANNELS{sep}{}{sep}{}{eol}", s.indent, names.len(), names.join(sep)));
         let end_site = |out: &mut String, e: &Vec3| {
             let word = if s.lowercase { "End site" } else { "End Site" };
             let i2 = format!("{ind}{}", s.indent);
-            out.push_str(&format!(
-                "{i2}{word}{eol}{i2}{{{eol}{i2}{}OFFSET{sep}{}{eol}{i2}}}{eol}",
-                s.indent,
-                vec(e)
-            ));
+            out.push_str(&format!("{i2}{word}{eol}{i2}{{{eol}{i2}{}OFFSET{sep}{}{eol}{i2}}}{eol}", s.indent, vec(e)));
         };
-        let children: Vec<usize> = (0..doc.joints.len())
-            .filter(|&c| doc.joints[c].parent == Some(j))
-            .collect();
+        let children: Vec<usize> = (0..doc.joints.len()).filter(|&c| doc.joints[c].parent == Some(j)).collect();
         let first = s.end_site_first.contains(&dj.name.as_str());
         if first {
             end_site(out, &dj.end_site.unwrap_or([0.0, 2.0, 0.0]));
@@ -728,10 +560,7 @@ fn text(doc: &Doc, s: &Style) -> String {
         for c in children {
             joint(doc, s, c, depth + 1, out, vec);
         }
-        if let Some(e) = dj
-            .end_site
-            .filter(|_| !first && !s.no_end_site.contains(&dj.name.as_str()))
-        {
+        if let Some(e) = dj.end_site.filter(|_| !first && !s.no_end_site.contains(&dj.name.as_str())) {
             end_site(out, &e);
         }
         out.push_str(&format!("{ind}}}{eol}"));
@@ -741,19 +570,9 @@ fn text(doc: &Doc, s: &Style) -> String {
     }
     let eol = s.eol;
     let frames = s.frames_declared.unwrap_or(doc.rows.len());
-    out.push_str(&format!(
-        "MOTION{eol}Frames:{}{frames}{eol}Frame Time:{}{}{eol}",
-        s.sep,
-        s.sep,
-        num_time(doc.frame_time)
-    ));
+    out.push_str(&format!("MOTION{eol}Frames:{}{frames}{eol}Frame Time:{}{}{eol}", s.sep, s.sep, num_time(doc.frame_time)));
     for row in &doc.rows {
-        out.push_str(
-            &row.iter()
-                .map(|v| number(*v))
-                .collect::<Vec<_>>()
-                .join(s.sep),
-        );
+        out.push_str(&row.iter().map(|v| number(*v)).collect::<Vec<_>>().join(s.sep));
         out.push_str(eol);
     }
     out.push_str(s.tail);
@@ -1128,89 +947,25 @@ const XZY: [usize; 3] = [0, 2, 1];
 
 fn names() {
     let e = Encoding::new;
-    write_doc(
-        "names_mixamo.bvh",
-        &encode(MIXAMO, &e().fps(30.0, 60)),
-        &PLAIN,
-    );
-    write_doc(
-        "names_mixamo7.bvh",
-        &encode(&MIXAMO.replace("mixamorig:", "mixamorig7:"), &e()),
-        &PLAIN,
-    );
-    write_doc(
-        "names_biovision.bvh",
-        &encode(BIOVISION, &e().fps(30.0, 60)),
-        &PLAIN,
-    );
-    write_doc(
-        "names_mvn_bvh.bvh",
-        &encode(MVN_BVH, &e().fps(60.0, 96).orders(ZXY, ZXY)),
-        &PLAIN,
-    );
+    write_doc("names_mixamo.bvh", &encode(MIXAMO, &e().fps(30.0, 60)), &PLAIN);
+    write_doc("names_mixamo7.bvh", &encode(&MIXAMO.replace("mixamorig:", "mixamorig7:"), &e()), &PLAIN);
+    write_doc("names_biovision.bvh", &encode(BIOVISION, &e().fps(30.0, 60)), &PLAIN);
+    write_doc("names_mvn_bvh.bvh", &encode(MVN_BVH, &e().fps(60.0, 96).orders(ZXY, ZXY)), &PLAIN);
     write_doc("names_xsens_mvn.bvh", &encode(XSENS_MVN, &e()), &PLAIN);
-    write_doc(
-        "names_unity.bvh",
-        &encode(UNITY, &e().fps(30.0, 60)),
-        &PLAIN,
-    );
-    let bandai = Encoding {
-        root_order: ZYX,
-        order: ZYX,
-        ..e().fps(30.0, 60)
-    };
+    write_doc("names_unity.bvh", &encode(UNITY, &e().fps(30.0, 60)), &PLAIN);
+    let bandai = Encoding { root_order: ZYX, order: ZYX, ..e().fps(30.0, 60) };
     write_doc("names_bandai.bvh", &encode(BANDAI, &bandai), &PLAIN);
-    write_doc(
-        "names_unreal.bvh",
-        &encode(UNREAL, &e().orders(XYZ, XYZ)),
-        &PLAIN,
-    );
+    write_doc("names_unreal.bvh", &encode(UNREAL, &e().orders(XYZ, XYZ)), &PLAIN);
     write_doc("names_biped.bvh", &encode(BIPED, &e()), &PLAIN);
-    write_doc(
-        "names_makehuman.bvh",
-        &encode(MAKEHUMAN, &e().orders(XYZ, ZXY)),
-        &PLAIN,
-    );
-    write_doc(
-        "names_second_life.bvh",
-        &encode(SECOND_LIFE, &e().fps(30.0, 60).orders(XZY, XZY)),
-        &PLAIN,
-    );
-    write_doc(
-        "names_perception_neuron.bvh",
-        &encode(PERCEPTION_NEURON, &e().orders(YXZ, YXZ)),
-        &PLAIN,
-    );
-    write_doc(
-        "names_rokoko.bvh",
-        &encode(ROKOKO, &e().fps(30.0, 60)),
-        &PLAIN,
-    );
-    write_doc(
-        "names_azure_kinect.bvh",
-        &encode(AZURE_KINECT, &e().fps(30.0, 60).orders(ZYX, ZYX)),
-        &PLAIN,
-    );
-    write_doc(
-        "names_blender_metarig.bvh",
-        &encode(BLENDER_METARIG, &e().orders(XYZ, XYZ)),
-        &PLAIN,
-    );
-    write_doc(
-        "names_smpl.bvh",
-        &encode(SMPL, &e().fps(30.0, 60).orders(XYZ, XYZ)),
-        &PLAIN,
-    );
-    write_doc(
-        "names_iclone.bvh",
-        &encode(ICLONE, &e().orders(ZYX, ZYX)),
-        &PLAIN,
-    );
-    write_doc(
-        "names_no_head.bvh",
-        &encode(NO_HEAD, &e().fps(30.0, 60)),
-        &PLAIN,
-    );
+    write_doc("names_makehuman.bvh", &encode(MAKEHUMAN, &e().orders(XYZ, ZXY)), &PLAIN);
+    write_doc("names_second_life.bvh", &encode(SECOND_LIFE, &e().fps(30.0, 60).orders(XZY, XZY)), &PLAIN);
+    write_doc("names_perception_neuron.bvh", &encode(PERCEPTION_NEURON, &e().orders(YXZ, YXZ)), &PLAIN);
+    write_doc("names_rokoko.bvh", &encode(ROKOKO, &e().fps(30.0, 60)), &PLAIN);
+    write_doc("names_azure_kinect.bvh", &encode(AZURE_KINECT, &e().fps(30.0, 60).orders(ZYX, ZYX)), &PLAIN);
+    write_doc("names_blender_metarig.bvh", &encode(BLENDER_METARIG, &e().orders(XYZ, XYZ)), &PLAIN);
+    write_doc("names_smpl.bvh", &encode(SMPL, &e().fps(30.0, 60).orders(XYZ, XYZ)), &PLAIN);
+    write_doc("names_iclone.bvh", &encode(ICLONE, &e().orders(ZYX, ZYX)), &PLAIN);
+    write_doc("names_no_head.bvh", &encode(NO_HEAD, &e().fps(30.0, 60)), &PLAIN);
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -1220,71 +975,14 @@ fn quirks() {
     let doc = template_doc(24.0, 48);
     write_doc("quirk_bom.bvh", &doc, &Style { bom: true, ..PLAIN });
     write_doc("quirk_cr_only.bvh", &doc, &Style { eol: "\r", ..PLAIN });
-    write_doc(
-        "quirk_crlf.bvh",
-        &doc,
-        &Style {
-            eol: "\r\n",
-            ..PLAIN
-        },
-    );
-    write_doc(
-        "quirk_tabs.bvh",
-        &doc,
-        &Style {
-            indent: "\t",
-            sep: "\t",
-            ..PLAIN
-        },
-    );
-    write_doc(
-        "quirk_e_notation.bvh",
-        &doc,
-        &Style {
-            e_notation: true,
-            ..PLAIN
-        },
-    );
-    write_doc(
-        "quirk_lowercase.bvh",
-        &doc,
-        &Style {
-            lowercase: true,
-            ..PLAIN
-        },
-    );
-    write_doc(
-        "quirk_leaf_no_end_site.bvh",
-        &doc,
-        &Style {
-            no_end_site: &["head", "lHand", "rHand", "lFoot", "rFoot"],
-            ..PLAIN
-        },
-    );
-    write_doc(
-        "quirk_end_site_beside_children.bvh",
-        &doc,
-        &Style {
-            end_site_first: &["hip", "chest", "lShldr"],
-            ..PLAIN
-        },
-    );
-    write_doc(
-        "quirk_trailing_lines.bvh",
-        &doc,
-        &Style {
-            tail: "\n\n   \n\t\nKEYS 0 11 24 35\n\n",
-            ..PLAIN
-        },
-    );
-    write_doc(
-        "quirk_extra_frame_line.bvh",
-        &doc,
-        &Style {
-            frames_declared: Some(doc.rows.len() - 1),
-            ..PLAIN
-        },
-    );
+    write_doc("quirk_crlf.bvh", &doc, &Style { eol: "\r\n", ..PLAIN });
+    write_doc("quirk_tabs.bvh", &doc, &Style { indent: "\t", sep: "\t", ..PLAIN });
+    write_doc("quirk_e_notation.bvh", &doc, &Style { e_notation: true, ..PLAIN });
+    write_doc("quirk_lowercase.bvh", &doc, &Style { lowercase: true, ..PLAIN });
+    write_doc("quirk_leaf_no_end_site.bvh", &doc, &Style { no_end_site: &["head", "lHand", "rHand", "lFoot", "rFoot"], ..PLAIN });
+    write_doc("quirk_end_site_beside_children.bvh", &doc, &Style { end_site_first: &["hip", "chest", "lShldr"], ..PLAIN });
+    write_doc("quirk_trailing_lines.bvh", &doc, &Style { tail: "\n\n   \n\t\nKEYS 0 11 24 35\n\n", ..PLAIN });
+    write_doc("quirk_extra_frame_line.bvh", &doc, &Style { frames_declared: Some(doc.rows.len() - 1), ..PLAIN });
 
     // A prop exported as a second ROOT after the body.
     let mut two = template_doc(24.0, 48);
@@ -1292,10 +990,7 @@ fn quirks() {
         name: "prop".into(),
         parent: None,
         offset: [30.0, 100.0, 20.0],
-        channels: POSITIONS
-            .into_iter()
-            .chain(rotation_channels(ZXY))
-            .collect(),
+        channels: POSITIONS.into_iter().chain(rotation_channels(ZXY)).collect(),
         end_site: Some([0.0, 10.0, 0.0]),
     });
     for row in &mut two.rows {
@@ -1356,52 +1051,18 @@ fn positions() {
     // A 95 cm tall pair of hips, ROOT OFFSET (0, 50, 0): the channel holds the absolute position
     // (95: translation), or what is added to the OFFSET (45: offset reading).
     let tall = 95.0 / REST_HIP_HEIGHT_CM;
-    let translation = Encoding {
-        body_scale: tall,
-        root_offset: [0.0, 50.0 / tall, 0.0],
-        root_channel: RootChannel::Translation,
-        ..e()
-    };
-    write_doc(
-        "pos_root_offset_translation.bvh",
-        &encode(DAZ, &translation),
-        &PLAIN,
-    );
-    let offset = Encoding {
-        body_scale: tall,
-        root_offset: [0.0, 50.0 / tall, 0.0],
-        root_channel: RootChannel::Offset,
-        ..e()
-    };
+    let translation = Encoding { body_scale: tall, root_offset: [0.0, 50.0 / tall, 0.0], root_channel: RootChannel::Translation, ..e() };
+    write_doc("pos_root_offset_translation.bvh", &encode(DAZ, &translation), &PLAIN);
+    let offset = Encoding { body_scale: tall, root_offset: [0.0, 50.0 / tall, 0.0], root_channel: RootChannel::Offset, ..e() };
     write_doc("pos_root_offset_added.bvh", &encode(DAZ, &offset), &PLAIN);
     // Bandai / Blender / SMPL style: every joint has position channels equal to its OFFSET.
-    let everywhere = Encoding {
-        positions_everywhere: true,
-        root_channel: RootChannel::Translation,
-        root_order: ZYX,
-        order: ZYX,
-        ..e()
-    };
+    let everywhere = Encoding { positions_everywhere: true, root_channel: RootChannel::Translation, root_order: ZYX, order: ZYX, ..e() };
     write_doc("pos_every_joint.bvh", &encode(BANDAI, &everywhere), &PLAIN);
     // Standing on a platform: the feet 50 cm above the floor on every frame.
-    write_doc(
-        "pos_platform.bvh",
-        &encode(
-            DAZ,
-            &Encoding {
-                shift: [0.0, 50.0, 0.0],
-                ..e()
-            },
-        ),
-        &PLAIN,
-    );
+    write_doc("pos_platform.bvh", &encode(DAZ, &Encoding { shift: [0.0, 50.0, 0.0], ..e() }), &PLAIN);
     // ROOT OFFSET (0, 45, 0) and a channel of ~40 added to it: the detection takes the channel
     // for the translation (it lies near the OFFSET); the sidecar says it is added.
-    let near = Encoding {
-        root_offset: [0.0, 45.0, 0.0],
-        root_channel: RootChannel::Offset,
-        ..e()
-    };
+    let near = Encoding { root_offset: [0.0, 45.0, 0.0], root_channel: RootChannel::Offset, ..e() };
     write_doc("pos_sidecar_offset.bvh", &encode(DAZ, &near), &PLAIN);
     let sidecar = "# The root's position channel is added to its OFFSET, whatever it looks like.\n\
                    [rig]\nposition = \"offset\"\n";
@@ -1413,65 +1074,17 @@ fn positions() {
 
 fn world_and_units() {
     let e = Encoding::new;
-    let blender = Encoding {
-        world: World::ZUp,
-        units_per_cm: 0.01,
-        ..e().orders(XYZ, XYZ)
-    };
-    write_doc(
-        "world_z_up_metres.bvh",
-        &encode(BLENDER_METARIG, &blender),
-        &PLAIN,
-    );
-    write_doc(
-        "world_root_turns_z_up.bvh",
-        &encode(
-            ARMATURE,
-            &Encoding {
-                world: World::RootTurnsToZUp,
-                ..e().orders(XYZ, ZXY)
-            },
-        ),
-        &PLAIN,
-    );
+    let blender = Encoding { world: World::ZUp, units_per_cm: 0.01, ..e().orders(XYZ, XYZ) };
+    write_doc("world_z_up_metres.bvh", &encode(BLENDER_METARIG, &blender), &PLAIN);
+    write_doc("world_root_turns_z_up.bvh", &encode(ARMATURE, &Encoding { world: World::RootTurnsToZUp, ..e().orders(XYZ, ZXY) }), &PLAIN);
     write_doc("units_cm.bvh", &encode(DAZ, &e()), &PLAIN);
-    write_doc(
-        "units_m.bvh",
-        &encode(
-            DAZ,
-            &Encoding {
-                units_per_cm: 0.01,
-                ..e()
-            },
-        ),
-        &PLAIN,
-    );
-    write_doc(
-        "units_in.bvh",
-        &encode(
-            DAZ,
-            &Encoding {
-                units_per_cm: 1.0 / 2.54,
-                ..e()
-            },
-        ),
-        &PLAIN,
-    );
+    write_doc("units_m.bvh", &encode(DAZ, &Encoding { units_per_cm: 0.01, ..e() }), &PLAIN);
+    write_doc("units_in.bvh", &encode(DAZ, &Encoding { units_per_cm: 1.0 / 2.54, ..e() }), &PLAIN);
 }
 
 fn dense() {
     let e = Encoding::new;
-    write_doc(
-        "dense_spline.bvh",
-        &encode(
-            MIXAMO,
-            &Encoding {
-                dense: true,
-                ..e().fps(30.0, 60)
-            },
-        ),
-        &PLAIN,
-    );
+    write_doc("dense_spline.bvh", &encode(MIXAMO, &Encoding { dense: true, ..e().fps(30.0, 60) }), &PLAIN);
     // One frame per key at 1 fps: the four keys, then back to the first.
     let mut doc = encode(DAZ, &e().fps(24.0, 48));
     let frames = [0, 11, 24, 35, 0];
@@ -1490,10 +1103,7 @@ fn main() {
         }
     }
     // The bytes are the case (CR, CRLF, a byte-order mark): no line-ending conversion on checkout.
-    write(
-        ".gitattributes",
-        b"# Written by examples/make_wild.rs: line endings are test cases.\n* -text\n",
-    );
+    write(".gitattributes", b"# Written by examples/make_wild.rs: line endings are test cases.\n* -text\n");
     names();
     quirks();
     positions();

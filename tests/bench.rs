@@ -5,22 +5,21 @@
 use std::path::Path;
 use std::sync::OnceLock;
 
-use unblock::eval::bench::*;
-use unblock::train::dataset::{MocapDataset, Take, MODEL_FPS, WINDOW};
 use unblock::detail::Shot;
-use unblock::model::Prior;
-use unblock::model::diffusion::{Schedule, ScheduleConfig};
+use unblock::eval::bench::*;
 use unblock::eval::encoder::{fit_encoder, EncoderConfig, EncoderTrainOptions, MotionEncoder};
-use unblock::motion::features::{self, rot_offset, Normalizer, FEATURE_DIM};
-use unblock::model::{Denoiser, ModelConfig};
+use unblock::model::diffusion::{Schedule, ScheduleConfig};
 use unblock::model::refine::{MethodParams, SamplerConfig};
+use unblock::model::Prior;
+use unblock::model::{Denoiser, ModelConfig};
+use unblock::motion::features::{self, rot_offset, Normalizer, FEATURE_DIM};
 use unblock::motion::kinematics::{axis_rotation, euler_to_mat, mat_to_euler, mat_vec};
 use unblock::motion::retarget::{BindPose, CanonicalMotion, RigMapping, RigOverrides};
 use unblock::motion::skeleton::{self, IMPORTANT_JOINTS, NUM_JOINTS};
+use unblock::train::dataset::{MocapDataset, Take, MODEL_FPS, WINDOW};
 
 mod common;
 use common::synthetic_motion;
-
 
 const TAKES: u64 = 4;
 const FRAMES: usize = 120;
@@ -79,7 +78,15 @@ fn clip(take: u64, start: usize) -> Vec<f32> {
 }
 
 fn options(stem: &Path, threads: usize) -> BenchOptions {
-    BenchOptions { clips: 3, seed: 11, out_stem: stem.to_owned(), progress: BenchProgress::none(), threads, sampler: SamplerConfig::fast(), ..BenchOptions::default() }
+    BenchOptions {
+        clips: 3,
+        seed: 11,
+        out_stem: stem.to_owned(),
+        progress: BenchProgress::none(),
+        threads,
+        sampler: SamplerConfig::fast(),
+        ..BenchOptions::default()
+    }
 }
 
 #[test]
@@ -268,7 +275,13 @@ fn run_bench_writes_the_table() {
     assert!(heard.iter().all(|h| h.1 == 12));
     assert_eq!(report.interpolated.iter().map(|r| r.method.as_str()).collect::<Vec<_>>(), ["linear", "spline"]);
     for r in report.rows.iter().chain(&report.interpolated) {
-        for (k, v) in [("ke_left", r.ke_left), ("ke_right", r.ke_right), ("joint_speed", r.joint_speed), ("joint_speed_ratio", r.joint_speed_ratio), ("pose_speed_fd", r.pose_speed_fd)] {
+        for (k, v) in [
+            ("ke_left", r.ke_left),
+            ("ke_right", r.ke_right),
+            ("joint_speed", r.joint_speed),
+            ("joint_speed_ratio", r.joint_speed_ratio),
+            ("pose_speed_fd", r.pose_speed_fd),
+        ] {
             assert!(v.is_finite() && v >= 0.0, "{} {k} = {v}", r.method);
         }
         assert!((r.joint_speed_ratio * report.reference.joint_speed - r.joint_speed).abs() < 1e-9);
@@ -285,7 +298,24 @@ fn run_bench_writes_the_table() {
     assert_eq!(report.markdown, std::fs::read_to_string(dir.path().join("out/table1.md")).unwrap());
 
     let md = std::fs::read_to_string(dir.path().join("out/table1.md")).unwrap();
-    for needle in ["| refine c=0.5 |", "| no-tolerance |", "real clips (reference)", "FootSkate", "KE(all)", "s/clip", "seed 11", "ddim 50 steps", "Paper targets", "| linear (keys, no model) |", "| spline (keys, no model) |", "speed ÷ real", "PS-FD", "KE L", "Targets (issue", "| joint speed ÷ real in 0.9–1.1 |"] {
+    for needle in [
+        "| refine c=0.5 |",
+        "| no-tolerance |",
+        "real clips (reference)",
+        "FootSkate",
+        "KE(all)",
+        "s/clip",
+        "seed 11",
+        "ddim 50 steps",
+        "Paper targets",
+        "| linear (keys, no model) |",
+        "| spline (keys, no model) |",
+        "speed ÷ real",
+        "PS-FD",
+        "KE L",
+        "Targets (issue",
+        "| joint speed ÷ real in 0.9–1.1 |",
+    ] {
         assert!(md.contains(needle), "{needle:?} missing from\n{md}");
     }
     let json: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.path().join("out/table1.json")).unwrap()).unwrap();
@@ -298,7 +328,21 @@ fn run_bench_writes_the_table() {
     assert_eq!(rows[0]["method"], "refine c=0.5");
     assert_eq!(rows[1]["method"], "no-tolerance");
     for r in rows {
-        for k in ["footskate", "jitter", "fid", "fid_lo", "fid_hi", "ke", "ke_all", "ke_left", "ke_right", "joint_speed", "joint_speed_ratio", "pose_speed_fd", "seconds_per_clip"] {
+        for k in [
+            "footskate",
+            "jitter",
+            "fid",
+            "fid_lo",
+            "fid_hi",
+            "ke",
+            "ke_all",
+            "ke_left",
+            "ke_right",
+            "joint_speed",
+            "joint_speed_ratio",
+            "pose_speed_fd",
+            "seconds_per_clip",
+        ] {
             finite(r, k);
         }
         assert!(finite(r, "fid") >= 0.0 && finite(r, "fid_lo") <= finite(r, "fid_hi"));
@@ -347,8 +391,21 @@ fn ratios_judge_against_the_paper_targets() {
         encoder: "e".into(),
         data: "test split".into(),
         fid_bootstrap_reps: 0,
-        rows: vec![row("refine c=0.5", 0.5, 0.7, 0.4, 2.0), row("no-tolerance", 1.0, 1.0, 1.0, 1.0), row("blend c=0.5", 0.4, 2.0, 2.0, 2.0)],
-        reference: ReferenceRow { footskate: 0.4, jitter: 0.4, fid_floor: 0.0, fid_floor_lo: 0.0, fid_floor_hi: 0.0, ke: 0.0, ke_all: 0.0, ..ReferenceRow::default() },
+        rows: vec![
+            row("refine c=0.5", 0.5, 0.7, 0.4, 2.0),
+            row("no-tolerance", 1.0, 1.0, 1.0, 1.0),
+            row("blend c=0.5", 0.4, 2.0, 2.0, 2.0),
+        ],
+        reference: ReferenceRow {
+            footskate: 0.4,
+            jitter: 0.4,
+            fid_floor: 0.0,
+            fid_floor_lo: 0.0,
+            fid_floor_hi: 0.0,
+            ke: 0.0,
+            ke_all: 0.0,
+            ..ReferenceRow::default()
+        },
         ..BenchReport::default()
     };
     let text = ratios(&report);
@@ -373,7 +430,10 @@ fn ablations_write_table_json_and_plot() {
     // 5 intervals + DDPM + running, at two tolerances.
     assert_eq!(report.rows.len(), 14);
     assert!(report.rows.iter().all(|r| r.fid.is_finite() && r.jitter.is_finite() && r.seconds_per_clip > 0.0));
-    assert_eq!(report.rows.iter().filter(|r| r.group == "interval").map(|r| r.interval_of_1000).take(5).collect::<Vec<_>>(), [20, 40, 100, 200, 500]);
+    assert_eq!(
+        report.rows.iter().filter(|r| r.group == "interval").map(|r| r.interval_of_1000).take(5).collect::<Vec<_>>(),
+        [20, 40, 100, 200, 500]
+    );
     assert!(report.rows.iter().any(|r| r.group == "ddpm" && r.sampler.kind == "ddpm" && r.sampler.steps == 100));
     assert!(report.rows.iter().any(|r| r.running));
     let md = std::fs::read_to_string(dir.path().join("ablation.md")).unwrap();
@@ -526,7 +586,12 @@ fn euler_filter_avoids_a_350_degree_jump() {
     };
     let motion = CanonicalMotion { fps: MODEL_FPS, rot: vec![turn(170.0), turn(-170.0)], root: vec![[0.0, 85.0, 0.0]; 2] };
     let (rows, _) = features::to_features(&motion, Some([0.0, 0.0]));
-    let key = |k: usize, frame: usize| CaseKey { frame, source: frame, pose: rows[k * FEATURE_DIM..(k + 1) * FEATURE_DIM].to_vec(), posed: [true; NUM_JOINTS] };
+    let key = |k: usize, frame: usize| CaseKey {
+        frame,
+        source: frame,
+        pose: rows[k * FEATURE_DIM..(k + 1) * FEATURE_DIM].to_vec(),
+        posed: [true; NUM_JOINTS],
+    };
     let case = Case { clip: vec![0.0; 20 * FEATURE_DIM], keys: vec![key(0, 0), key(1, 10)] };
     for kind in Interpolation::ALL {
         let w = interpolated_window(&case, kind).unwrap();
@@ -574,7 +639,9 @@ fn denoiser_probe_of_a_perfect_denoiser() {
     let opts = ProbeOptions { windows: 4, timesteps: vec![0, 5, 50, 99], batch: 3 };
     // Given the window itself as condition, "R" returns it: energy ratio 1 and no error at every t.
     // "U" returns x_t: the window at t = 0, mostly noise (far more motion) at t = 99.
-    let mut oracle = |x_t: &candle_core::Tensor, _t: &[usize], cond: Option<&candle_core::Tensor>| -> anyhow::Result<candle_core::Tensor> { Ok(cond.unwrap_or(x_t).clone()) };
+    let mut oracle = |x_t: &candle_core::Tensor, _t: &[usize], cond: Option<&candle_core::Tensor>| -> anyhow::Result<candle_core::Tensor> {
+        Ok(cond.unwrap_or(x_t).clone())
+    };
     let r = denoiser_probe_with(&fx.prior, &windows, &windows, &opts, 0, &BenchProgress::none(), &mut oracle).unwrap();
     assert!((r.condition_energy_ratio - 1.0).abs() < 1e-12);
     for x in &r.rows {

@@ -231,7 +231,8 @@ fn expect_error_bytes(bytes: &[u8], name: &str, line: usize, words: &[&str]) {
 }
 
 fn replace_line(text: &str, line: usize, with: &str) -> String {
-    text.lines().enumerate().map(|(i, l)| if i + 1 == line { with.to_string() } else { l.to_string() }).collect::<Vec<_>>().join("\n") + "\n"
+    text.lines().enumerate().map(|(i, l)| if i + 1 == line { with.to_string() } else { l.to_string() }).collect::<Vec<_>>().join("\n")
+        + "\n"
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -250,9 +251,7 @@ fn every_mocap_file_round_trips() {
         let handles: Vec<_> = (0..2)
             .map(|w| {
                 let files = &files;
-                s.spawn(move || {
-                    files.iter().skip(w).step_by(2).map(|f| (f.clone(), check_round_trip(f))).collect::<Vec<_>>()
-                })
+                s.spawn(move || files.iter().skip(w).step_by(2).map(|f| (f.clone(), check_round_trip(f))).collect::<Vec<_>>())
             })
             .collect();
         handles.into_iter().flat_map(|h| h.join().expect("a round-trip worker panicked")).collect()
@@ -455,7 +454,12 @@ fn two_rotation_channels_are_an_error() {
 fn malformed_offset_and_unknown_channel_name_the_line() {
     expect_error(&replace_line(SMALL, 8, "\t\tOFFSET 0 ten 0"), "bad_offset.bvh", 8, &["OFFSET", "'ten'", "not a number"]);
     expect_error(&replace_line(SMALL, 8, "\t\tOFFSET 0 10"), "short_offset.bvh", 8, &["OFFSET", "2 values"]);
-    expect_error(&replace_line(SMALL, 9, "\t\tCHANNELS 3 Zrotation Xrotation Wrotation"), "bad_channel.bvh", 9, &["unknown channel", "'Wrotation'"]);
+    expect_error(
+        &replace_line(SMALL, 9, "\t\tCHANNELS 3 Zrotation Xrotation Wrotation"),
+        "bad_channel.bvh",
+        9,
+        &["unknown channel", "'Wrotation'"],
+    );
 }
 
 #[test]
@@ -586,7 +590,11 @@ fn writer_keeps_end_sites_offsets_and_hierarchy_text() {
     let a = parse_str(UNUSUAL, "unusual.bvh").unwrap();
     let text = a.to_text();
     let hier = |t: &str| -> Vec<String> {
-        t[..t.find("MOTION").unwrap()].lines().map(|l| l.split_whitespace().collect::<Vec<_>>().join(" ")).filter(|l| !l.is_empty()).collect()
+        t[..t.find("MOTION").unwrap()]
+            .lines()
+            .map(|l| l.split_whitespace().collect::<Vec<_>>().join(" "))
+            .filter(|l| !l.is_empty())
+            .collect()
     };
     assert_eq!(hier(&text), hier(UNUSUAL), "the hierarchy is written back token for token");
     assert!(text.contains("Frames: 2\n"));
@@ -807,7 +815,8 @@ fn cr_only_and_mixed_line_endings_parse_and_count_lines() {
     let endings = ["\r", "\n", "\r\n"];
     let mixed: String = SMALL.lines().enumerate().map(|(i, l)| format!("{l}{}", endings[i % 3])).collect();
     assert_eq!(parse_str(&mixed, "mixed3.bvh").unwrap(), lf);
-    let bad: String = replace_line(SMALL, 20, "0.5 90 0 1 0 0 4 5").lines().enumerate().map(|(i, l)| format!("{l}{}", endings[i % 3])).collect();
+    let bad: String =
+        replace_line(SMALL, 20, "0.5 90 0 1 0 0 4 5").lines().enumerate().map(|(i, l)| format!("{l}{}", endings[i % 3])).collect();
     expect_error(&bad, "mixed3_bad.bvh", 20, &["frame 1"]);
     expect_error(&replace_line(SMALL, 8, "\t\tOFFSET 0 x 0").replace('\n', "\r"), "cr_bad.bvh", 8, &["'x'"]);
 }
@@ -871,7 +880,10 @@ fn mixed_case_root_is_read_without_a_duplicate_name_error() {
 
 #[test]
 fn joint_names_with_spaces_and_colons_are_kept_as_written() {
-    let text = SMALL.replace("ROOT Hips", "ROOT Character1: Hips").replace("JOINT Spine", "JOINT mixamorig:Spine  Upper\tPart {").replace("\t{\n\t\tOFFSET 0 10 0", "\t\tOFFSET 0 10 0");
+    let text = SMALL
+        .replace("ROOT Hips", "ROOT Character1: Hips")
+        .replace("JOINT Spine", "JOINT mixamorig:Spine  Upper\tPart {")
+        .replace("\t{\n\t\tOFFSET 0 10 0", "\t\tOFFSET 0 10 0");
     let b = parse_str(&text, "names.bvh").unwrap_or_else(|e| panic!("{e}\n{text}"));
     assert_eq!(b.joint_names(), vec!["Character1: Hips".to_string(), "mixamorig:Spine  Upper\tPart".to_string()]);
     let back = parse_str(&b.to_text(), "names_out.bvh").unwrap();
@@ -990,7 +1002,10 @@ fn zero_length_bones_are_valid() {
 
 #[test]
 fn braces_on_the_keyword_line_parse() {
-    let text = SMALL.replace("ROOT Hips\n{", "ROOT Hips {").replace("\t\tEnd Site\n\t\t{\n\t\t\tOFFSET 0 5 0\n\t\t}", "\t\tEnd Site { OFFSET 0 5 0 }").replace("\t}\n}\n", "\t}}\n");
+    let text = SMALL
+        .replace("ROOT Hips\n{", "ROOT Hips {")
+        .replace("\t\tEnd Site\n\t\t{\n\t\t\tOFFSET 0 5 0\n\t\t}", "\t\tEnd Site { OFFSET 0 5 0 }")
+        .replace("\t}\n}\n", "\t}}\n");
     assert_eq!(parse_str(&text, "braces.bvh").unwrap_or_else(|e| panic!("{e}\n{text}")), parse_str(SMALL, "small.bvh").unwrap());
 }
 
@@ -1025,7 +1040,12 @@ fn trailing_text_after_the_last_frame_is_ignored() {
 fn absurd_frame_counts_are_refused_without_allocating() {
     // The count is checked against what the file holds before the motion buffer is sized.
     for count in ["99999999999", "18446744073709551615", "4611686018427387904"] {
-        expect_error(&replace_line(SMALL, 17, &format!("Frames: {count}")), "huge.bvh", 21, &[&format!("Frames: {count}"), "3 frame lines", "truncated"]);
+        expect_error(
+            &replace_line(SMALL, 17, &format!("Frames: {count}")),
+            "huge.bvh",
+            21,
+            &[&format!("Frames: {count}"), "3 frame lines", "truncated"],
+        );
     }
     expect_error(&replace_line(SMALL, 17, "Frames: 18446744073709551616"), "overflow.bvh", 17, &["Frames: N"]);
     expect_error(&replace_line(SMALL, 17, "Frames: -1"), "negative.bvh", 17, &["Frames: N", "'Frames: -1'"]);
@@ -1128,7 +1148,12 @@ fn unbalanced_braces_name_their_line() {
     let inner = UNUSUAL.replace("\t\t}\n\t}\n\tJOINT side", "\t\t}\n\t}\n}\n\tJOINT side");
     expect_error(&inner, "extra_close_inner.bvh", 21, &["JOINT 'side' outside the ROOT"]);
     // A missing '}' before MOTION names MOTION's line and the open joint.
-    expect_error(&SMALL.replace("\t}\n}\nMOTION", "\t}\nMOTION"), "missing_close.bvh", 15, &["MOTION inside joint 'Hips' (line 2)", "'}' is missing"]);
+    expect_error(
+        &SMALL.replace("\t}\n}\nMOTION", "\t}\nMOTION"),
+        "missing_close.bvh",
+        15,
+        &["MOTION inside joint 'Hips' (line 2)", "'}' is missing"],
+    );
     // '{' without a keyword, and a keyword without '{'.
     expect_error(&SMALL.replace("\t\tEnd Site\n", ""), "stray_open.bvh", 10, &["unexpected '{'"]);
     expect_error(&SMALL.replace("JOINT Spine\n\t{", "JOINT Spine"), "no_open.bvh", 7, &["expected '{' after JOINT 'Spine'", "'OFFSET'"]);
@@ -1140,8 +1165,18 @@ fn channel_lists_are_checked() {
     expect_error(&replace_line(SMALL, 9, "\t\tCHANNELS 99999999999999999999 Zrotation"), "huge_count.bvh", 9, &["CHANNELS needs a count"]);
     expect_error(&replace_line(SMALL, 9, "\t\tCHANNELS"), "no_count.bvh", 9, &["CHANNELS needs a count"]);
     expect_error(&replace_line(SMALL, 9, "\t\tCHANNELS 3 Zrotation Xrotation Yrot"), "abbrev.bvh", 9, &["unknown channel 'Yrot'"]);
-    expect_error(&SMALL.replace("\t\t\tOFFSET 0 5 0", "\t\t\tOFFSET 0 5 0\n\t\t\tCHANNELS 0"), "end_site_channels.bvh", 13, &["CHANNELS in the End Site"]);
-    expect_error(&SMALL.replace("\t\tCHANNELS 3 Zrotation Xrotation Yrotation", "\t\tCHANNELS 0\n\t\tCHANNELS 0"), "two_lists.bvh", 10, &["second CHANNELS"]);
+    expect_error(
+        &SMALL.replace("\t\t\tOFFSET 0 5 0", "\t\t\tOFFSET 0 5 0\n\t\t\tCHANNELS 0"),
+        "end_site_channels.bvh",
+        13,
+        &["CHANNELS in the End Site"],
+    );
+    expect_error(
+        &SMALL.replace("\t\tCHANNELS 3 Zrotation Xrotation Yrotation", "\t\tCHANNELS 0\n\t\tCHANNELS 0"),
+        "two_lists.bvh",
+        10,
+        &["second CHANNELS"],
+    );
 }
 
 #[test]
@@ -1153,7 +1188,13 @@ fn one_rotation_channel_is_an_error_on_the_joint_line() {
 
 #[test]
 fn non_finite_or_absurd_offsets_are_refused() {
-    for (value, words) in [("inf", &["'inf'", "not finite"][..]), ("nan", &["'nan'", "not finite"]), ("1e309", &["not finite"]), ("1e7", &["'1e7'", "bone length"]), ("-1000001", &["bone length"])] {
+    for (value, words) in [
+        ("inf", &["'inf'", "not finite"][..]),
+        ("nan", &["'nan'", "not finite"]),
+        ("1e309", &["not finite"]),
+        ("1e7", &["'1e7'", "bone length"]),
+        ("-1000001", &["bone length"]),
+    ] {
         expect_error(&replace_line(SMALL, 8, &format!("\t\tOFFSET 0 {value} 0")), &format!("offset_{value}.bvh"), 8, words);
         expect_error(&replace_line(SMALL, 12, &format!("\t\t\tOFFSET {value} 0 0")), &format!("end_{value}.bvh"), 12, words);
     }
@@ -1165,7 +1206,12 @@ fn non_finite_or_absurd_offsets_are_refused() {
 fn missing_or_repeated_offsets_are_refused() {
     expect_error(&SMALL.replace("\t\tOFFSET 0 10 0\n", ""), "no_offset.bvh", 6, &["joint 'Spine' has no OFFSET"]);
     expect_error(&SMALL.replace("\t\t\tOFFSET 0 5 0\n", ""), "no_end_offset.bvh", 10, &["End Site of joint 'Spine' has no OFFSET"]);
-    expect_error(&SMALL.replace("\t\tOFFSET 0 10 0\n", "\t\tOFFSET 0 10 0\n\t\tOFFSET 0 10 0\n"), "two_offsets.bvh", 9, &["second OFFSET in joint 'Spine'"]);
+    expect_error(
+        &SMALL.replace("\t\tOFFSET 0 10 0\n", "\t\tOFFSET 0 10 0\n\t\tOFFSET 0 10 0\n"),
+        "two_offsets.bvh",
+        9,
+        &["second OFFSET in joint 'Spine'"],
+    );
 }
 
 #[test]

@@ -85,9 +85,48 @@ Frame Time: 0.1\r
 
 /// Words a mutation puts in place of another: edge numbers, keywords, braces.
 const REPLACEMENTS: &[&str] = &[
-    "1e308", "-1e308", "-0", "0", "99999999999", "18446744073709551615", "-1", "nan", "NaN", "inf", "-inf", "1e-320", "5e-324",
-    "1e6", "1000001", "3", "6", "2", "0.5", "33.333", "1e-9", "", "{", "}", "{ }", "ROOT", "JOINT", "JOINT x", "End", "Site",
-    "End Site", "OFFSET", "CHANNELS", "Xrotation", "xposition", "MOTION", "HIERARCHY", "Frames:", "Frame", "Time:", ":", "\u{feff}",
+    "1e308",
+    "-1e308",
+    "-0",
+    "0",
+    "99999999999",
+    "18446744073709551615",
+    "-1",
+    "nan",
+    "NaN",
+    "inf",
+    "-inf",
+    "1e-320",
+    "5e-324",
+    "1e6",
+    "1000001",
+    "3",
+    "6",
+    "2",
+    "0.5",
+    "33.333",
+    "1e-9",
+    "",
+    "{",
+    "}",
+    "{ }",
+    "ROOT",
+    "JOINT",
+    "JOINT x",
+    "End",
+    "Site",
+    "End Site",
+    "OFFSET",
+    "CHANNELS",
+    "Xrotation",
+    "xposition",
+    "MOTION",
+    "HIERARCHY",
+    "Frames:",
+    "Frame",
+    "Time:",
+    ":",
+    "\u{feff}",
     "x",
 ];
 
@@ -112,16 +151,37 @@ const INSERTIONS: &[&[u8]] = &[
 
 #[derive(Clone, Debug)]
 enum Mutation {
-    FlipByte { at: usize, bits: u8 },
-    DeleteLine { line: usize },
-    DuplicateLine { line: usize },
+    FlipByte {
+        at: usize,
+        bits: u8,
+    },
+    DeleteLine {
+        line: usize,
+    },
+    DuplicateLine {
+        line: usize,
+    },
     /// Moves a line elsewhere: CHANNELS before OFFSET, an End Site after the children, a frame line in the header.
-    MoveLine { line: usize, to: usize },
+    MoveLine {
+        line: usize,
+        to: usize,
+    },
     /// Replaces the `word`-th word (of the header only, where the structure is, when `in_header`).
-    ReplaceWord { word: usize, in_header: bool, with: &'static str },
-    Truncate { at: usize },
-    Insert { at: usize, what: &'static [u8] },
-    LineEndings { crlf: bool },
+    ReplaceWord {
+        word: usize,
+        in_header: bool,
+        with: &'static str,
+    },
+    Truncate {
+        at: usize,
+    },
+    Insert {
+        at: usize,
+        what: &'static [u8],
+    },
+    LineEndings {
+        crlf: bool,
+    },
 }
 
 fn mutation() -> impl Strategy<Value = Mutation> {
@@ -298,7 +358,11 @@ fn check(bytes: &[u8]) -> Result<(), String> {
     let (bvh, warnings) = match parsed {
         Err(e) => {
             let message = e.to_string();
-            return if message.starts_with(&format!("{ORIGIN}:")) { Ok(()) } else { Err(format!("error without the file name: {message}")) };
+            return if message.starts_with(&format!("{ORIGIN}:")) {
+                Ok(())
+            } else {
+                Err(format!("error without the file name: {message}"))
+            };
         }
         Ok(ok) => ok,
     };
@@ -311,7 +375,8 @@ fn check(bytes: &[u8]) -> Result<(), String> {
         return Err("parse and parse_with_warnings disagree".into());
     }
     let text = catch_unwind(AssertUnwindSafe(|| bvh.to_text())).map_err(|p| format!("to_text panicked: {}", panic_message(&p)))?;
-    let back = Bvh::parse(text.as_bytes(), Path::new("written.bvh")).map_err(|e| format!("the written text does not parse: {e}\n{text}"))?;
+    let back =
+        Bvh::parse(text.as_bytes(), Path::new("written.bvh")).map_err(|e| format!("the written text does not parse: {e}\n{text}"))?;
     // Equal but for motion rounded to 6 decimals.
     let rounded = back.motion.iter().zip(&bvh.motion).all(|(b, a)| (b - a).abs() <= 5e-7 + 1e-15 * a.abs());
     if back.joints != bvh.joints

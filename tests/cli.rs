@@ -5,7 +5,7 @@ use std::process::{Command, Output};
 
 use unblock::motion::bvh::Bvh;
 use unblock::motion::kinematics::{normalize, sub};
-use unblock::motion::pose::{bvh_world_positions};
+use unblock::motion::pose::bvh_world_positions;
 use unblock::motion::skeleton;
 
 fn unblock(args: &[&str]) -> Output {
@@ -132,13 +132,14 @@ fn template_writes_the_canonical_rig() {
     let o = unblock(&["template", "--out", s(&out)]);
     assert!(o.status.success(), "{}", stderr(&o));
     assert!(stdout(&o).contains("x.bvh"));
-    let names: Vec<String> = std::fs::read_dir(dir.path()).unwrap().map(|e| e.unwrap().file_name().to_string_lossy().into_owned()).collect();
+    let names: Vec<String> =
+        std::fs::read_dir(dir.path()).unwrap().map(|e| e.unwrap().file_name().to_string_lossy().into_owned()).collect();
     assert_eq!(names, vec!["x.bvh".to_string()], "no temp file left");
     let bvh = Bvh::load(&out).unwrap();
     assert_eq!(bvh.joints.len(), 19);
     let daz = [
-        "hip", "abdomen", "chest", "neck", "head", "rCollar", "rShldr", "rForeArm", "rHand", "lCollar", "lShldr", "lForeArm", "lHand", "rThigh",
-        "rShin", "rFoot", "lThigh", "lShin", "lFoot",
+        "hip", "abdomen", "chest", "neck", "head", "rCollar", "rShldr", "rForeArm", "rHand", "lCollar", "lShldr", "lForeArm", "lHand",
+        "rThigh", "rShin", "rFoot", "lThigh", "lShin", "lFoot",
     ];
     assert_eq!(bvh.joint_names(), daz);
     assert_eq!(bvh.joint_names(), skeleton::names());

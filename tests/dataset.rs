@@ -12,9 +12,9 @@ use std::time::Instant;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use unblock::motion::bvh::Bvh;
-use unblock::train::dataset::{self, Manifest, MocapDataset, Take, KEY_SHIFT_FRAMES, MODEL_FPS, WINDOW};
 use unblock::motion::features::{self, rot_offset, FEATURE_DIM};
 use unblock::motion::retarget::{BindPose, RigMapping, RigOverrides};
+use unblock::train::dataset::{self, Manifest, MocapDataset, Take, KEY_SHIFT_FRAMES, MODEL_FPS, WINDOW};
 use unblock::train::{BatchSource, Split};
 
 /// Smallest normalisation std (dataset.rs STD_FLOOR).
@@ -149,7 +149,13 @@ fn every_take_has_the_manifest_frame_count() {
         } else {
             0
         };
-        assert_eq!(t.frames, model_frames(bvh.num_frames() - drop, fps), "{}: {} file frames at {fps} fps, {drop} dropped", t.id, bvh.num_frames());
+        assert_eq!(
+            t.frames,
+            model_frames(bvh.num_frames() - drop, fps),
+            "{}: {} file frames at {fps} fps, {drop} dropped",
+            t.id,
+            bvh.num_frames()
+        );
         assert_eq!(t.features.len(), t.frames * FEATURE_DIM, "{}", t.id);
         assert!(t.features.iter().all(|v| v.is_finite()), "{}: non-finite features", t.id);
         assert!((t.seconds() - t.frames as f64 / 20.0).abs() < 1e-9);
@@ -362,7 +368,9 @@ fn random_key_condition_interpolates_2_to_10_shifted_keys() {
         assert_eq!(cond.len(), WINDOW * FEATURE_DIM, "seed {seed}");
         let rows: Vec<Vec<f64>> = (0..valid).map(|f| row(&clip, f).iter().map(|v| *v as f64).collect()).collect();
         let matches: Vec<Match> = (0..WINDOW)
-            .map(|f| classify(row(&cond, f), &rows).unwrap_or_else(|| panic!("seed {seed}: condition frame {f} is no key nor a blend of two")))
+            .map(|f| {
+                classify(row(&cond, f), &rows).unwrap_or_else(|| panic!("seed {seed}: condition frame {f} is no key nor a blend of two"))
+            })
             .collect();
         // The first and last frames hold a key (constant before the first / after the last).
         let Match::Exact(first) = matches[0] else { panic!("seed {seed}: frame 0 is not a key") };
@@ -396,7 +404,9 @@ fn random_key_condition_interpolates_2_to_10_shifted_keys() {
         assert!(runs.last().unwrap().1 < valid, "seed {seed}: the last key lies in the padding");
         // Between keys: linear, the blend weight stepping evenly between the same two rows.
         for f in 1..WINDOW - 1 {
-            if let (Match::Between(a0, b0, w0), Match::Between(a1, b1, w1), Match::Between(a2, b2, w2)) = (&matches[f - 1], &matches[f], &matches[f + 1]) {
+            if let (Match::Between(a0, b0, w0), Match::Between(a1, b1, w1), Match::Between(a2, b2, w2)) =
+                (&matches[f - 1], &matches[f], &matches[f + 1])
+            {
                 if (a0, b0) == (a1, b1) && (a1, b1) == (a2, b2) {
                     assert!(((w2 - w1) - (w1 - w0)).abs() < 1e-4, "seed {seed}: frames {}..={} not linear", f - 1, f + 1);
                     assert!((w1 - w0).abs() > 1e-6, "seed {seed}: frames {} and {f} are the same blend", f - 1);
@@ -473,7 +483,10 @@ fn batches_have_shapes_masks_and_key_conditions() {
             let mask = &b.mask[i * WINDOW..(i + 1) * WINDOW];
             let valid = mask.iter().filter(|&&m| m == 1.0).count();
             assert!(valid >= 1);
-            assert!(mask[..valid].iter().all(|&m| m == 1.0) && mask[valid..].iter().all(|&m| m == 0.0), "{split:?} window {i}: mask {mask:?}");
+            assert!(
+                mask[..valid].iter().all(|&m| m == 1.0) && mask[valid..].iter().all(|&m| m == 0.0),
+                "{split:?} window {i}: mask {mask:?}"
+            );
             let w = &x0[i * WINDOW * FEATURE_DIM..(i + 1) * WINDOW * FEATURE_DIM];
             let c = &cond[i * WINDOW * FEATURE_DIM..(i + 1) * WINDOW * FEATURE_DIM];
             // Padding repeats the last real frame.
@@ -579,6 +592,10 @@ fn every_rig_stands_on_the_canonical_floor() {
         let median = floors[floors.len() / 2];
         eprintln!("{folder}: median floor {:.1} cm over {} takes", median * 100.0, floors.len());
         assert!((-0.01..=0.01).contains(&median), "{folder}: median floor at {:.1} cm", median * 100.0);
-        assert!(floors.iter().all(|f| f.abs() < 0.05), "{folder}: a take's floor is off: {:?}", floors.iter().map(|f| (f * 100.0).round()).collect::<Vec<_>>());
+        assert!(
+            floors.iter().all(|f| f.abs() < 0.05),
+            "{folder}: a take's floor is off: {:?}",
+            floors.iter().map(|f| (f * 100.0).round()).collect::<Vec<_>>()
+        );
     }
 }

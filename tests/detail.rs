@@ -6,14 +6,14 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
 use tempfile::TempDir;
-use unblock::motion::bvh::Bvh;
 use unblock::detail::{self, DetailOptions, Shot};
 use unblock::model::progress::Silent;
+use unblock::model::refine::{MethodParams, SamplerConfig};
 use unblock::model::Prior;
+use unblock::model::{Denoiser, ModelConfig};
+use unblock::motion::bvh::Bvh;
 use unblock::motion::features::FEATURE_DIM;
 use unblock::motion::kinematics::{mat_mul, rotation_angle_deg, transpose};
-use unblock::model::{Denoiser, ModelConfig};
-use unblock::model::refine::{MethodParams, SamplerConfig};
 use unblock::motion::skeleton::{self, CANONICAL, NUM_JOINTS};
 
 // ---------------------------------------------------------------------------------------------
@@ -181,7 +181,11 @@ fn check_detailed(path: &Path, shot: &Shot, done: &detail::Detailed, expected_ke
     let search = (0.5 * shot.bvh.fps()).round() as i64;
     for k in &r.keys {
         assert!(k.detailed_frame < r.frames, "{label}: {k:?}");
-        assert!((k.detailed_frame as i64 - k.authored_frame as i64).abs() <= search, "{label}: {}: key {k:?} moved more than 0.5 s", path.display());
+        assert!(
+            (k.detailed_frame as i64 - k.authored_frame as i64).abs() <= search,
+            "{label}: {}: key {k:?} moved more than 0.5 s",
+            path.display()
+        );
         assert_eq!(k.shift_frames, k.detailed_frame as i64 - k.authored_frame as i64, "{label}: {k:?}");
         assert!(k.key_error_m.is_finite() && k.key_error_m >= 0.0, "{label}: {k:?}");
         assert!(k.key_error_all_m.is_finite() && k.key_error_all_m >= 0.0, "{label}: {k:?}");
@@ -204,7 +208,8 @@ fn run_method_on_every_sample(name: &str, method: MethodParams) {
         let expected = inspect_keys(&path);
         let shot_keys: Vec<usize> = shot.blocking.keys.iter().map(|k| k.frame).collect();
         assert_eq!(shot_keys, expected, "{}: Shot keys vs inspect", path.display());
-        let done = detail::detail(&prior, &shot, &opts(method, 0), &mut Silent).unwrap_or_else(|e| panic!("{name} on {}: {e:#}", path.display()));
+        let done =
+            detail::detail(&prior, &shot, &opts(method, 0), &mut Silent).unwrap_or_else(|e| panic!("{name} on {}: {e:#}", path.display()));
         assert_eq!(done.report.method, method.name());
         check_detailed(&path, &shot, &done, &expected, name);
     }
@@ -546,7 +551,20 @@ fn cli_detail_samples_writes_numbered_files() {
     let input = dir.path().join("kick.bvh");
     std::fs::copy(sample("kick.bvh"), &input).unwrap();
     let out = dir.path().join("out.bvh");
-    let o = unblock(&["detail", s(&input), "--out", s(&out), "--samples", "3", "--model", s(model.path()), "--method", "blend", "--tolerance", "0.7"]);
+    let o = unblock(&[
+        "detail",
+        s(&input),
+        "--out",
+        s(&out),
+        "--samples",
+        "3",
+        "--model",
+        s(model.path()),
+        "--method",
+        "blend",
+        "--tolerance",
+        "0.7",
+    ]);
     assert!(o.status.success(), "{}", stderr(&o));
     assert_eq!(
         listing(dir.path()),
@@ -555,7 +573,8 @@ fn cli_detail_samples_writes_numbered_files() {
     let texts: Vec<String> = (1..=3).map(|i| std::fs::read_to_string(dir.path().join(format!("out.{i}.bvh"))).unwrap()).collect();
     assert!(texts[0] != texts[1] && texts[1] != texts[2], "the samples are identical");
     for i in 1..=3u64 {
-        let json: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.path().join(format!("out.{i}.report.json"))).unwrap()).unwrap();
+        let json: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(dir.path().join(format!("out.{i}.report.json"))).unwrap()).unwrap();
         assert_eq!(json["seed"], i - 1, "sample {i} uses seed + {}", i - 1);
         assert_eq!(json["method"], "blend");
         assert_eq!(json["method_label"], "blend c=0.7");
@@ -665,14 +684,24 @@ fn cli_detail_rejects_bad_input_and_writes_nothing() {
         bvh.save(&dir.path().join("dense.bvh")).unwrap();
         let o = unblock(&["detail", s(&dir.path().join("dense.bvh")), "--model", s(m)]);
         assert!(o.status.success(), "{}", stderr(&o));
-        let report: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.path().join("dense.detailed.report.json")).unwrap()).unwrap();
+        let report: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(dir.path().join("dense.detailed.report.json")).unwrap()).unwrap();
         assert_eq!(report["keys_from"], "auto (motion extremes)");
         let keys: Vec<u64> = report["keys"].as_array().unwrap().iter().map(|k| k["authored_frame"].as_u64().unwrap()).collect();
         assert_eq!((keys[0], *keys.last().unwrap()), (0, 29), "{keys:?}");
         assert!(keys.iter().any(|&k| (13..=17).contains(&k)), "the extreme at 15 is a key: {keys:?}");
         assert!(stdout(&o).contains("auto (motion extremes)"), "says which keys: {}", stdout(&o));
         // ... or by `--keys`, or by the sidecar.
-        let o = unblock(&["detail", s(&dir.path().join("dense.bvh")), "--model", s(m), "--keys", "0,10,29", "--out", s(&dir.path().join("k.bvh"))]);
+        let o = unblock(&[
+            "detail",
+            s(&dir.path().join("dense.bvh")),
+            "--model",
+            s(m),
+            "--keys",
+            "0,10,29",
+            "--out",
+            s(&dir.path().join("k.bvh")),
+        ]);
         assert!(o.status.success(), "{}", stderr(&o));
         let report: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.path().join("k.report.json")).unwrap()).unwrap();
         let keys: Vec<u64> = report["keys"].as_array().unwrap().iter().map(|k| k["authored_frame"].as_u64().unwrap()).collect();

@@ -5,12 +5,12 @@ use std::sync::OnceLock;
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use unblock::train::dataset::{MocapDataset, Take, MODEL_FPS, WINDOW};
 use unblock::eval::encoder::*;
 use unblock::motion::features::{to_features, FEATURE_DIM};
 use unblock::motion::kinematics::{axis_rotation, mat_mul};
 use unblock::motion::metrics::frechet_distance;
 use unblock::motion::retarget::CanonicalMotion;
+use unblock::train::dataset::{MocapDataset, Take, MODEL_FPS, WINDOW};
 
 mod common;
 
@@ -85,7 +85,8 @@ fn train_save_load_gives_identical_embeddings() {
     let dir2 = tempfile::tempdir().unwrap();
     loaded.save(dir2.path()).unwrap();
     assert_eq!(MotionEncoder::load(dir2.path()).unwrap().embed(&windows).unwrap(), a);
-    let names: Vec<String> = std::fs::read_dir(dir2.path()).unwrap().map(|e| e.unwrap().file_name().to_string_lossy().into_owned()).collect();
+    let names: Vec<String> =
+        std::fs::read_dir(dir2.path()).unwrap().map(|e| e.unwrap().file_name().to_string_lossy().into_owned()).collect();
     assert_eq!(names.len(), 2, "{names:?}");
     assert!(enc.embed(&[vec![0.0; 10]]).is_err());
 }
@@ -157,7 +158,6 @@ fn embedding_separates_jitter_and_foot_sliding_from_smooth_motion() {
     }
 }
 
-
 /// Smoke run on the real mocap set (ignored: needs the data and CPU time). Trains the default
 /// encoder for `ENCODER_SMOKE_STEPS` steps (default 40) into a temp folder, or loads the one in
 /// `ENCODER_DIR`, and prints FIDs of held-out windows against clean training windows and against
@@ -207,9 +207,21 @@ fn real_data_smoke() {
     let e = |w: &[Vec<f32>]| enc.embed(w).unwrap();
     let et = e(&test);
     let es = e(&slide);
-    let diff: f64 = test.iter().zip(&slide).map(|(a, b)| a.iter().zip(b).map(|(x, y)| (x - y).abs() as f64).sum::<f64>()).sum::<f64>() / test.len() as f64;
-    let root: f64 = test.iter().map(|w| { let mut r = w.clone(); n.denormalize(&mut r); r[(WINDOW - 1) * FEATURE_DIM].abs() as f64 + r[(WINDOW - 1) * FEATURE_DIM + 2].abs() as f64 }).sum::<f64>() / test.len() as f64;
-    eprintln!("sliding edit: mean |dx| per window {diff:.3}, mean |root end| {root:.3} m, mean embedding distance {:.4}", et.iter().zip(&es).map(|(a, b)| a.iter().zip(b).map(|(p, q)| (p - q).powi(2)).sum::<f64>().sqrt()).sum::<f64>() / et.len() as f64);
+    let diff: f64 = test.iter().zip(&slide).map(|(a, b)| a.iter().zip(b).map(|(x, y)| (x - y).abs() as f64).sum::<f64>()).sum::<f64>()
+        / test.len() as f64;
+    let root: f64 = test
+        .iter()
+        .map(|w| {
+            let mut r = w.clone();
+            n.denormalize(&mut r);
+            r[(WINDOW - 1) * FEATURE_DIM].abs() as f64 + r[(WINDOW - 1) * FEATURE_DIM + 2].abs() as f64
+        })
+        .sum::<f64>()
+        / test.len() as f64;
+    eprintln!(
+        "sliding edit: mean |dx| per window {diff:.3}, mean |root end| {root:.3} m, mean embedding distance {:.4}",
+        et.iter().zip(&es).map(|(a, b)| a.iter().zip(b).map(|(p, q)| (p - q).powi(2)).sum::<f64>().sqrt()).sum::<f64>() / et.len() as f64
+    );
     eprintln!(
         "FID test vs train {:.3}, vs jittered test {:.3}, vs sliding test {:.3} ({} test windows)",
         frechet_distance(&et, &e(&train)),

@@ -121,7 +121,8 @@ fn composed_euler_rotation_matches_hand_computation() {
 fn mat_to_euler_inverts_euler_to_mat_in_all_orders() {
     let mut rng = Rng(0x1234_5678_9abc_def1);
     for order in ORDERS {
-        let mut cases: Vec<[f64; 3]> = (0..2000).map(|_| [rng.range(-180.0, 180.0), rng.range(-90.0, 90.0), rng.range(-180.0, 180.0)]).collect();
+        let mut cases: Vec<[f64; 3]> =
+            (0..2000).map(|_| [rng.range(-180.0, 180.0), rng.range(-90.0, 90.0), rng.range(-180.0, 180.0)]).collect();
         // Out-of-range input (middle angle past 90, angles past 180) still gives the same matrix.
         cases.extend((0..500).map(|_| [rng.range(-400.0, 400.0), rng.range(-400.0, 400.0), rng.range(-400.0, 400.0)]));
         // Gimbal lock and its neighbourhood.

@@ -238,7 +238,8 @@ fn frechet_of_two_gaussians_matches_the_closed_form() {
     let got = frechet_distance(&a, &b);
     assert!(close(got, want, 0.05 * want), "{got} vs {want}");
     let r = [[0.36, 0.48, -0.8], [-0.8, 0.6, 0.0], [0.48, 0.64, 0.6]]; // orthonormal
-    let rot = |x: &Vec<Vec<f64>>| -> Vec<Vec<f64>> { x.iter().map(|p| (0..3).map(|i| (0..3).map(|k| r[i][k] * p[k]).sum()).collect()).collect() };
+    let rot =
+        |x: &Vec<Vec<f64>>| -> Vec<Vec<f64>> { x.iter().map(|p| (0..3).map(|i| (0..3).map(|k| r[i][k] * p[k]).sum()).collect()).collect() };
     let rotated = frechet_distance(&rot(&a), &rot(&b));
     assert!(close(rotated, got, 1e-8 * got.max(1.0)), "{rotated} vs {got}");
 }

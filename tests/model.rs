@@ -8,9 +8,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use unblock::model::diffusion::{ddim_sample, ddpm_sample, randn_tensor, strided_timesteps, Schedule};
 use unblock::model::{Denoiser, ModelConfig};
-use unblock::train::{
-    measure_speed, plot_loss, read_log, train, Batch, BatchSource, Split, TrainOptions,
-};
+use unblock::train::{measure_speed, plot_loss, read_log, train, Batch, BatchSource, Split, TrainOptions};
 
 const FRAMES: usize = 16;
 const DIM: usize = 6;
@@ -35,9 +33,7 @@ impl BatchSource for Sines {
         let mut cond = Vec::with_capacity(batch * FRAMES * DIM);
         let mut mask = Vec::with_capacity(batch * FRAMES);
         for b in 0..batch {
-            let params: Vec<(f32, f32)> = (0..DIM)
-                .map(|_| (rng.gen_range(0.0..6.28) + offset, rng.gen_range(0.2..0.6)))
-                .collect();
+            let params: Vec<(f32, f32)> = (0..DIM).map(|_| (rng.gen_range(0.0..6.28) + offset, rng.gen_range(0.2..0.6))).collect();
             for f in 0..FRAMES {
                 for &(phase, freq) in &params {
                     let v = (phase + freq * f as f32).sin();
@@ -48,12 +44,7 @@ impl BatchSource for Sines {
                 mask.push(if padded { 0.0 } else { 1.0 });
             }
         }
-        Batch {
-            batch,
-            x0,
-            cond,
-            mask,
-        }
+        Batch { batch, x0, cond, mask }
     }
 }
 
@@ -79,11 +70,7 @@ fn inputs(seed: u64, b: usize) -> anyhow::Result<(Tensor, Tensor, Tensor)> {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let x = randn_tensor(&mut rng, &[b, FRAMES, DIM])?;
     let c = randn_tensor(&mut rng, &[b, FRAMES, DIM])?;
-    let t = Tensor::from_vec(
-        (0..b as u32).map(|i| 100 + 300 * i).collect::<Vec<_>>(),
-        b,
-        &Device::Cpu,
-    )?;
+    let t = Tensor::from_vec((0..b as u32).map(|i| 100 + 300 * i).collect::<Vec<_>>(), b, &Device::Cpu)?;
     Ok((x, c, t))
 }
 
@@ -104,10 +91,7 @@ fn loss_falls_over_50_steps() -> anyhow::Result<()> {
     eprintln!("train loss: first5 mean {first:.4}, last5 mean {last:.4}");
     let png = std::env::temp_dir().join("unblock-model-test-loss.png");
     plot_loss(&dir.path().join("log.csv"), &png)?;
-    assert!(
-        last < 0.7 * first,
-        "loss did not fall: first5 {first:.4}, last5 {last:.4}"
-    );
+    assert!(last < 0.7 * first, "loss did not fall: first5 {first:.4}, last5 {last:.4}");
     assert!(summary.final_test_loss.is_finite());
     // Test loss is logged every eval_every steps only.
     assert_eq!(rows.iter().filter(|r| r.test_loss.is_some()).count(), 10);
@@ -127,14 +111,8 @@ fn save_load_is_bit_identical() -> anyhow::Result<()> {
     assert_eq!(loaded.config(), model.config());
     let (x, c, t) = inputs(1, 3)?;
     let keep = Tensor::new(&[1f32, 0.0, 1.0], &Device::Cpu)?;
-    let a = model
-        .forward(&x, &t, Some(&c), &keep)?
-        .flatten_all()?
-        .to_vec1::<f32>()?;
-    let b = loaded
-        .forward(&x, &t, Some(&c), &keep)?
-        .flatten_all()?
-        .to_vec1::<f32>()?;
+    let a = model.forward(&x, &t, Some(&c), &keep)?.flatten_all()?.to_vec1::<f32>()?;
+    let b = loaded.forward(&x, &t, Some(&c), &keep)?.flatten_all()?.to_vec1::<f32>()?;
     assert!(a.iter().zip(&b).all(|(p, q)| p.to_bits() == q.to_bits()));
     Ok(())
 }
@@ -167,17 +145,8 @@ fn resume_continues_the_same_run() -> anyhow::Result<()> {
     }
     let la = read_log(&straight.path().join("log.csv"))?;
     let lb = read_log(&resumed.path().join("log.csv"))?;
-    let key = |r: &unblock::train::LogRow| {
-        (
-            r.step,
-            r.train_loss.map(f64::to_bits),
-            r.test_loss.map(f64::to_bits),
-        )
-    };
-    assert_eq!(
-        la.iter().map(key).collect::<Vec<_>>(),
-        lb.iter().map(key).collect::<Vec<_>>()
-    );
+    let key = |r: &unblock::train::LogRow| (r.step, r.train_loss.map(f64::to_bits), r.test_loss.map(f64::to_bits));
+    assert_eq!(la.iter().map(key).collect::<Vec<_>>(), lb.iter().map(key).collect::<Vec<_>>());
 
     // Starting fresh over an existing checkpoint is refused rather than overwriting it.
     assert!(train(&Sines, &opts(straight.path(), 20)).is_err());
@@ -198,9 +167,7 @@ fn gradients_reach_every_parameter() -> anyhow::Result<()> {
     let grads = loss.backward()?;
     assert!(!model.named_params().is_empty());
     for (name, p) in model.named_params() {
-        let g = grads
-            .get(p)
-            .unwrap_or_else(|| panic!("no gradient for {name}"));
+        let g = grads.get(p).unwrap_or_else(|| panic!("no gradient for {name}"));
         let n = g.sqr()?.sum_all()?.to_scalar::<f32>()?;
         assert!(n > 0.0 && n.is_finite(), "gradient of {name} has norm {n}");
     }
@@ -232,10 +199,7 @@ fn shapes_params_and_flops() -> anyhow::Result<()> {
     let x = Tensor::zeros((2, 60, 117), candle_core::DType::F32, &Device::Cpu)?;
     let t = Tensor::new(&[0f32, 999.0], &Device::Cpu)?;
     let keep = Tensor::new(&[1f32, 0.0], &Device::Cpu)?;
-    assert_eq!(
-        model.forward(&x, &t, Some(&x), &keep)?.dims(),
-        &[2, 60, 117]
-    );
+    assert_eq!(model.forward(&x, &t, Some(&x), &keep)?.dims(), &[2, 60, 117]);
     // Shorter windows than the trained length are accepted.
     let x = Tensor::zeros((1, 40, 117), candle_core::DType::F32, &Device::Cpu)?;
     let t1 = Tensor::new(&[5u32], &Device::Cpu)?;
@@ -245,11 +209,7 @@ fn shapes_params_and_flops() -> anyhow::Result<()> {
     let (again, _vm2) = Denoiser::fresh(&cfg, 0)?;
     for ((na, a), (nb, b)) in model.named_params().iter().zip(again.named_params()) {
         assert_eq!(na, nb);
-        assert_eq!(
-            max_abs_diff(a, b)?,
-            0.0,
-            "{na} differs between same-seed inits"
-        );
+        assert_eq!(max_abs_diff(a, b)?, 0.0, "{na} differs between same-seed inits");
     }
     Ok(())
 }
@@ -287,14 +247,7 @@ fn samplers_recover_a_perfect_prediction_and_are_seeded() -> anyhow::Result<()> 
     // Stochastic DDIM with the same seed gives the same result.
     let run = |seed| -> anyhow::Result<Tensor> {
         let mut r = ChaCha8Rng::seed_from_u64(seed);
-        ddim_sample(
-            &s,
-            start.clone(),
-            &ts,
-            1.0,
-            &mut r,
-            |x, _, _| Ok((x * 0.5)?),
-        )
+        ddim_sample(&s, start.clone(), &ts, 1.0, &mut r, |x, _, _| Ok((x * 0.5)?))
     };
     assert_eq!(max_abs_diff(&run(9)?, &run(9)?)?, 0.0);
     assert!(max_abs_diff(&run(9)?, &run(10)?)? > 0.0);

@@ -5,7 +5,7 @@ use std::path::Path;
 
 use unblock::motion::bvh::Bvh;
 use unblock::motion::kinematics::{dot, mat_vec, norm, normalize, sub, Vec3};
-use unblock::motion::pose::{bvh_world_positions};
+use unblock::motion::pose::bvh_world_positions;
 use unblock::motion::retarget::{BindPose, CanonicalMotion, RigMapping, RigOverrides};
 use unblock::motion::skeleton::{self, CANONICAL, NUM_JOINTS};
 
@@ -673,7 +673,10 @@ fn missing_essential_joint_is_named_in_the_error() {
     assert!(msg.contains("lForeArm"), "{msg}");
     // The refusal lists every match; only the missing joint is listed as missing.
     let missing = msg.split("missing").nth(1).and_then(|m| m.split(';').next()).unwrap_or("");
-    assert!(missing.contains("lForeArm") && !missing.contains("rForeArm") && !missing.contains("lHand"), "only the missing joint is listed: {msg}");
+    assert!(
+        missing.contains("lForeArm") && !missing.contains("rForeArm") && !missing.contains("lHand"),
+        "only the missing joint is listed: {msg}"
+    );
     assert!(msg.contains("motionbuilder"), "closest convention named: {msg}");
 
     // Two missing joints are both named.

@@ -31,7 +31,8 @@ fn has_side(text: &str) -> bool {
 
 /// (depth, name) of every joint of an indented tree, side blocks written left then right.
 fn tree_joints(tree: &str) -> Vec<(usize, String)> {
-    let lines: Vec<(usize, &str)> = tree.lines().filter(|l| !l.trim().is_empty()).map(|l| ((l.len() - l.trim_start().len()) / 2, l.trim())).collect();
+    let lines: Vec<(usize, &str)> =
+        tree.lines().filter(|l| !l.trim().is_empty()).map(|l| ((l.len() - l.trim_start().len()) / 2, l.trim())).collect();
     let mut out = Vec::new();
     let mut i = 0;
     while i < lines.len() {
@@ -62,8 +63,11 @@ fn tree_bvh(tree: &str) -> Bvh {
     let mut channels = 0;
     for (i, (d, name)) in joints.iter().enumerate() {
         let pad = "  ".repeat(*d);
-        let (kw, ch) =
-            if i == 0 { ("ROOT", "6 Xposition Yposition Zposition Zrotation Xrotation Yrotation") } else { ("JOINT", "3 Zrotation Xrotation Yrotation") };
+        let (kw, ch) = if i == 0 {
+            ("ROOT", "6 Xposition Yposition Zposition Zrotation Xrotation Yrotation")
+        } else {
+            ("JOINT", "3 Zrotation Xrotation Yrotation")
+        };
         channels += if i == 0 { 6 } else { 3 };
         text += &format!("{pad}{kw} {name}\n{pad}{{\n{pad}  OFFSET 0 10 0\n{pad}  CHANNELS {ch}\n");
         let next = joints.get(i + 1).map_or(0, |j| j.0);
@@ -670,15 +674,33 @@ fn namespaces_and_prefixes_are_stripped() {
         &spine("Hips", "Spine", "Spine2", "Neck", "Head"),
         &limbs(["{Side}Shoulder", "{Side}Arm", "{Side}ForeArm", "{Side}Hand", "{Side}UpLeg", "{Side}Leg", "{Side}Foot"]),
     );
-    for prefix in
-        ["", "mixamorig7:", "mixamorig1:", "mixamorig_", "mixamorig", "Beta:", "Armature|", "Armature_", "Character1_", "Armature|mixamorig:", "b_", "SMPLX_"]
-    {
+    for prefix in [
+        "",
+        "mixamorig7:",
+        "mixamorig1:",
+        "mixamorig_",
+        "mixamorig",
+        "Beta:",
+        "Armature|",
+        "Armature_",
+        "Character1_",
+        "Armature|mixamorig:",
+        "b_",
+        "SMPLX_",
+    ] {
         let tree: String = plain
             .lines()
-            .map(|l| if l.trim().is_empty() { l.to_string() } else { format!("{}{prefix}{}", &l[..l.len() - l.trim_start().len()], l.trim_start()) })
+            .map(|l| {
+                if l.trim().is_empty() {
+                    l.to_string()
+                } else {
+                    format!("{}{prefix}{}", &l[..l.len() - l.trim_start().len()], l.trim_start())
+                }
+            })
             .collect::<Vec<_>>()
             .join("\n");
-        let prefixed: BTreeMap<&'static str, Option<String>> = want.iter().map(|(c, n)| (*c, n.as_ref().map(|n| format!("{prefix}{n}")))).collect();
+        let prefixed: BTreeMap<&'static str, Option<String>> =
+            want.iter().map(|(c, n)| (*c, n.as_ref().map(|n| format!("{prefix}{n}")))).collect();
         check(&format!("prefix {prefix:?}"), &tree, "motionbuilder", &prefixed);
     }
     // Rigify's original bones, SMPL's gendered prefixes, Character Creator's RL_ and case.
@@ -845,7 +867,9 @@ fn refusal_lists_matches_missing_and_unmatched_joints() {
     let msg = err.to_string();
     eprintln!("{msg}");
     assert!(
-        msg.starts_with("shots/ue.bvh: skeleton not recognised (closest convention: unreal): matched hip=pelvis, abdomen=spine_01, chest=spine_05,"),
+        msg.starts_with(
+            "shots/ue.bvh: skeleton not recognised (closest convention: unreal): matched hip=pelvis, abdomen=spine_01, chest=spine_05,"
+        ),
         "{msg}"
     );
     assert!(msg.contains("lThigh=thigh_l, lFoot=foot_l"), "{msg}");
@@ -866,7 +890,8 @@ fn refusal_lists_matches_missing_and_unmatched_joints() {
 
 #[test]
 fn refusal_never_calls_a_present_joint_missing() {
-    let names: Vec<String> = ["Hips", "Torso", "UpperBody", "Noggin", "L_Wing", "R_Wing", "LeftUpLeg", "RightUpLeg"].iter().map(|s| s.to_string()).collect();
+    let names: Vec<String> =
+        ["Hips", "Torso", "UpperBody", "Noggin", "L_Wing", "R_Wing", "LeftUpLeg", "RightUpLeg"].iter().map(|s| s.to_string()).collect();
     let err = skeleton::map_joints(&names, &no_map(), "odd.bvh").unwrap_err();
     let msg = err.to_string();
     eprintln!("{msg}");
@@ -992,8 +1017,11 @@ fn hierarchy_of(path: &Path) -> Bvh {
         text.push_str(&String::from_utf8_lossy(&buf[..n]));
     }
     let head = &text[..text.find("MOTION").unwrap()];
-    let channels: usize =
-        head.lines().filter_map(|l| l.trim().strip_prefix("CHANNELS ")).map(|l| l.split_whitespace().next().unwrap().parse::<usize>().unwrap()).sum();
+    let channels: usize = head
+        .lines()
+        .filter_map(|l| l.trim().strip_prefix("CHANNELS "))
+        .map(|l| l.split_whitespace().next().unwrap().parse::<usize>().unwrap())
+        .sum();
     let full = format!("{head}MOTION\nFrames: 1\nFrame Time: 0.0333333\n{}\n", vec!["0"; channels].join(" "));
     Bvh::parse(full.as_bytes(), path).unwrap_or_else(|e| panic!("{e}"))
 }
@@ -1027,7 +1055,9 @@ fn mocap_rigs_map_as_before() {
                 assert_eq!(*prev, (convention, joints), "{label}: the same joints as another folder");
                 continue;
             }
-            for (how, map) in [("hierarchy", skeleton::map_bvh(&bvh, &no_map(), &label)), ("names", skeleton::map_joints(&names, &no_map(), &label))] {
+            for (how, map) in
+                [("hierarchy", skeleton::map_bvh(&bvh, &no_map(), &label)), ("names", skeleton::map_joints(&names, &no_map(), &label))]
+            {
                 let map = map.unwrap_or_else(|e| panic!("{how}: {e}"));
                 assert_eq!(map.convention, convention, "{label} ({how})");
                 let got: Vec<String> = map.source.iter().map(|s| names[s.unwrap()].clone()).collect();

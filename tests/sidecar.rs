@@ -1,29 +1,14 @@
 use std::path::Path;
-use unblock::detail::sidecar::{
-    InvalidKind, KeyOverride, Method, SamplerKind, Sidecar, SidecarError, Unit, UpAxis,
-};
+use unblock::detail::sidecar::{InvalidKind, KeyOverride, Method, SamplerKind, Sidecar, SidecarError, Unit, UpAxis};
 
 const FILE: &str = "shots/walk_cycle.toml";
 const FRAMES: usize = 60;
 
 fn joints() -> Vec<String> {
-    [
-        "hip",
-        "abdomen",
-        "chest",
-        "neck",
-        "head",
-        "lThigh",
-        "lShin",
-        "lFoot",
-        "rThigh",
-        "rShin",
-        "rFoot",
-        "Bip01_Pelvis",
-    ]
-    .iter()
-    .map(|s| s.to_string())
-    .collect()
+    ["hip", "abdomen", "chest", "neck", "head", "lThigh", "lShin", "lFoot", "rThigh", "rShin", "rFoot", "Bip01_Pelvis"]
+        .iter()
+        .map(|s| s.to_string())
+        .collect()
 }
 
 fn parse(text: &str) -> Result<Sidecar, SidecarError> {
@@ -35,10 +20,7 @@ fn error_at(text: &str, line: usize) -> (String, SidecarError) {
     let e = parse(text).expect_err("expected an error");
     let msg = e.to_string();
     assert!(msg.contains("walk_cycle.toml"), "no file name in: {msg}");
-    assert!(
-        msg.starts_with(&format!("{FILE}:{line}:")),
-        "expected line {line} in: {msg}"
-    );
+    assert!(msg.starts_with(&format!("{FILE}:{line}:")), "expected line {line} in: {msg}");
     assert_eq!(e.line(), Some(line), "{msg}");
     (msg, e)
 }
@@ -101,15 +83,7 @@ fn full_example_parses() {
     assert_eq!(s.sampler.guidance_weight, 2.5);
     assert_eq!(s.sampler.softmask_width, 0.25);
     assert_eq!(s.key_overrides.len(), 2);
-    assert_eq!(
-        s.key_overrides[0],
-        KeyOverride {
-            frame: 0,
-            tolerance: Some(1.0),
-            posed: vec![],
-            joints: Default::default()
-        }
-    );
+    assert_eq!(s.key_overrides[0], KeyOverride { frame: 0, tolerance: Some(1.0), posed: vec![], joints: Default::default() });
     let k12 = &s.key_overrides[1];
     assert_eq!(k12.frame, 12);
     assert_eq!(k12.tolerance, Some(0.9));
@@ -245,26 +219,16 @@ lShin = 0.99
 
 #[test]
 fn path_for_and_load_beside() {
-    assert_eq!(
-        Sidecar::path_for(Path::new("a/shot.bvh")),
-        Path::new("a/shot.toml")
-    );
-    assert_eq!(
-        Sidecar::path_for(Path::new("shot.v2.bvh")),
-        Path::new("shot.v2.toml")
-    );
+    assert_eq!(Sidecar::path_for(Path::new("a/shot.bvh")), Path::new("a/shot.toml"));
+    assert_eq!(Sidecar::path_for(Path::new("shot.v2.bvh")), Path::new("shot.v2.toml"));
     assert_eq!(Sidecar::path_for(Path::new("shot")), Path::new("shot.toml"));
 
     let dir = tempfile::tempdir().unwrap();
     let bvh = dir.path().join("shot.bvh");
-    assert!(Sidecar::load_beside(&bvh, &joints(), FRAMES)
-        .unwrap()
-        .is_none());
+    assert!(Sidecar::load_beside(&bvh, &joints(), FRAMES).unwrap().is_none());
 
     std::fs::write(dir.path().join("shot.toml"), "seed = 3\nkeys = [5, 1]\n").unwrap();
-    let s = Sidecar::load_beside(&bvh, &joints(), FRAMES)
-        .unwrap()
-        .unwrap();
+    let s = Sidecar::load_beside(&bvh, &joints(), FRAMES).unwrap().unwrap();
     assert_eq!(s.seed, Some(3));
     assert_eq!(s.keys, Some(vec![1, 5]));
     assert_eq!(s.origin, dir.path().join("shot.toml"));
@@ -319,26 +283,17 @@ fn wrong_type() {
 
 #[test]
 fn unknown_joint_in_tolerance_joints() {
-    let (msg, e) = error_at(
-        "[tolerance]\nposed = 0.8\n[tolerance.joints]\nhip = 0.9\nlthigh = 0.9\n",
-        5,
-    );
+    let (msg, e) = error_at("[tolerance]\nposed = 0.8\n[tolerance.joints]\nhip = 0.9\nlthigh = 0.9\n", 5);
     assert!(msg.contains("`lthigh`"), "{msg}");
     assert!(msg.contains("did you mean `lThigh`"), "{msg}");
-    assert!(
-        msg.contains("`hip`") && msg.contains("`abdomen`"),
-        "lists valid names: {msg}"
-    );
+    assert!(msg.contains("`hip`") && msg.contains("`abdomen`"), "lists valid names: {msg}");
     assert!(msg.contains("more"), "{msg}");
     assert_eq!(e.key_frame(), None);
 }
 
 #[test]
 fn unknown_joint_in_key_joints() {
-    let (msg, e) = error_at(
-        "[[key]]\nframe = 30\n[key.joints]\nlShin = 0.9\nleftShin = 0.9\n",
-        5,
-    );
+    let (msg, e) = error_at("[[key]]\nframe = 30\n[key.joints]\nlShin = 0.9\nleftShin = 0.9\n", 5);
     assert!(msg.contains("`leftShin`"), "{msg}");
     assert!(msg.contains("key frame 30"), "{msg}");
     assert_eq!(e.key_frame(), Some(30));
@@ -346,24 +301,15 @@ fn unknown_joint_in_key_joints() {
 
 #[test]
 fn unknown_joint_in_posed() {
-    let (msg, e) = error_at(
-        "[[key]]\nframe = 30\n\n[[key]]\nframe = 31\nposed = [\n  \"hip\",\n  \"Hips\",\n]\n",
-        8,
-    );
-    assert!(
-        msg.contains("`Hips`") && msg.contains("key frame 31"),
-        "{msg}"
-    );
+    let (msg, e) = error_at("[[key]]\nframe = 30\n\n[[key]]\nframe = 31\nposed = [\n  \"hip\",\n  \"Hips\",\n]\n", 8);
+    assert!(msg.contains("`Hips`") && msg.contains("key frame 31"), "{msg}");
     assert!(msg.contains("did you mean `hip`"), "{msg}");
     assert_eq!(e.key_frame(), Some(31));
 }
 
 #[test]
 fn unknown_joint_in_rig_map() {
-    let (msg, _) = error_at(
-        "[rig]\nmap = { \"Bip01_Pelvis\" = \"hip\", \"Bip01_Spine\" = \"chest\" }\n",
-        2,
-    );
+    let (msg, _) = error_at("[rig]\nmap = { \"Bip01_Pelvis\" = \"hip\", \"Bip01_Spine\" = \"chest\" }\n", 2);
     assert!(msg.contains("`Bip01_Spine`"), "{msg}");
 }
 
@@ -371,13 +317,7 @@ fn unknown_joint_in_rig_map() {
 fn tolerance_out_of_range() {
     let (msg, e) = error_at("[tolerance]\nposed = 1.5\n", 2);
     assert!(msg.contains("1.5") && msg.contains("[0, 1]"), "{msg}");
-    assert!(matches!(
-        e,
-        SidecarError::Invalid {
-            kind: InvalidKind::ToleranceRange { .. },
-            ..
-        }
-    ));
+    assert!(matches!(e, SidecarError::Invalid { kind: InvalidKind::ToleranceRange { .. }, .. }));
     error_at("[tolerance]\nposed = 0.8\nunposed = -0.1\n", 3);
     error_at("\n[tolerance.joints]\nhip = 2\n", 3);
     let (msg, e) = error_at("[[key]]\nframe = 4\ntolerance = 1.01\n", 3);
@@ -397,10 +337,7 @@ fn tolerance_nan() {
 #[test]
 fn keys_past_end() {
     let (msg, e) = error_at("keys = [\n  0,\n  12,\n  60,\n]\n", 4);
-    assert!(
-        msg.contains("key frame 60") && msg.contains("60 frames"),
-        "{msg}"
-    );
+    assert!(msg.contains("key frame 60") && msg.contains("60 frames"), "{msg}");
     assert_eq!(e.key_frame(), Some(60));
     let (msg, e) = error_at("keys = [0, 12]\n[[key]]\nframe = 99\n", 3);
     assert!(msg.contains("99"), "{msg}");
@@ -419,32 +356,20 @@ fn negative_frames() {
 #[test]
 fn duplicate_keys() {
     let (msg, e) = error_at("keys = [\n  12,\n  0,\n  12,\n]\n", 4);
-    assert!(
-        msg.contains("key frame 12") && msg.contains("line 2"),
-        "{msg}"
-    );
+    assert!(msg.contains("key frame 12") && msg.contains("line 2"), "{msg}");
     assert_eq!(e.key_frame(), Some(12));
 }
 
 #[test]
 fn duplicate_key_tables() {
-    let (msg, e) = error_at(
-        "[[key]]\nframe = 5\ntolerance = 0.9\n\n[[key]]\nframe = 5\n",
-        6,
-    );
-    assert!(
-        msg.contains("key frame 5") && msg.contains("line 2"),
-        "{msg}"
-    );
+    let (msg, e) = error_at("[[key]]\nframe = 5\ntolerance = 0.9\n\n[[key]]\nframe = 5\n", 6);
+    assert!(msg.contains("key frame 5") && msg.contains("line 2"), "{msg}");
     assert_eq!(e.key_frame(), Some(5));
 }
 
 #[test]
 fn key_table_not_in_keys() {
-    let (msg, e) = error_at(
-        "keys = [0, 12, 30]\n\n[[key]]\nframe = 12\n\n[[key]]\nframe = 13\n",
-        7,
-    );
+    let (msg, e) = error_at("keys = [0, 12, 30]\n\n[[key]]\nframe = 12\n\n[[key]]\nframe = 13\n", 7);
     assert!(msg.contains("13") && msg.contains("`keys`"), "{msg}");
     assert_eq!(e.key_frame(), Some(13));
 }
@@ -458,19 +383,13 @@ fn empty_keys() {
 #[test]
 fn unknown_method() {
     let (msg, _) = error_at("seed = 1\n\nmethod = \"refined\"\n", 3);
-    assert!(
-        msg.contains("refined") && msg.contains("no-tolerance") && msg.contains("inbetween"),
-        "{msg}"
-    );
+    assert!(msg.contains("refined") && msg.contains("no-tolerance") && msg.contains("inbetween"), "{msg}");
 }
 
 #[test]
 fn unknown_sampler_kind() {
     let (msg, _) = error_at("[sampler]\nsteps = 10\nkind = \"euler\"\n", 3);
-    assert!(
-        msg.contains("euler") && msg.contains("ddim") && msg.contains("ddpm"),
-        "{msg}"
-    );
+    assert!(msg.contains("euler") && msg.contains("ddim") && msg.contains("ddpm"), "{msg}");
 }
 
 #[test]
@@ -490,13 +409,7 @@ fn zero_refine_every() {
 fn wrong_schema() {
     let (msg, e) = error_at("# shot sidecar\nschema = 2\n", 2);
     assert!(msg.contains("schema 2"), "{msg}");
-    assert!(matches!(
-        e,
-        SidecarError::Invalid {
-            kind: InvalidKind::Schema { .. },
-            ..
-        }
-    ));
+    assert!(matches!(e, SidecarError::Invalid { kind: InvalidKind::Schema { .. }, .. }));
     // Reported before fields a newer schema might have.
     let (msg, _) = error_at("schema = 2\nnew_field = true\n", 1);
     assert!(msg.contains("schema"), "{msg}");
@@ -519,18 +432,12 @@ fn rig_errors() {
     error_at("[rig]\n\nunit = -2.5\n", 3);
     let (msg, _) = error_at("[rig]\nbind_frame = 60\n", 2);
     assert!(msg.contains("bind_frame"), "{msg}");
-    let (msg, _) = error_at(
-        "[rig]\nmap = { \"Bip01_Pelvis\" = \"hip\", \"hip\" = \"hip\" }\n",
-        2,
-    );
+    let (msg, _) = error_at("[rig]\nmap = { \"Bip01_Pelvis\" = \"hip\", \"hip\" = \"hip\" }\n", 2);
     assert!(msg.contains("canonical `hip`"), "{msg}");
     let s = parse("[rig]\nunit = \"cm\"\nup = \"y\"\n").unwrap();
     assert_eq!(s.rig.unit, Some(Unit::Centimetres));
     assert_eq!(s.rig.up, Some(UpAxis::Y));
-    assert_eq!(
-        parse("[rig]\nunit = 10\n").unwrap().rig.unit,
-        Some(Unit::CentimetresPer(10.0))
-    );
+    assert_eq!(parse("[rig]\nunit = 10\n").unwrap().rig.unit, Some(Unit::CentimetresPer(10.0)));
 }
 
 #[test]
@@ -565,10 +472,7 @@ fn method_and_kind_names_round_trip() {
         let s = parse(&format!("method = \"{}\"\n", m.name())).unwrap();
         assert_eq!(s.method, m);
     }
-    assert_eq!(
-        parse("method = \"no-tolerance\"\n").unwrap().method,
-        Method::NoTolerance
-    );
+    assert_eq!(parse("method = \"no-tolerance\"\n").unwrap().method, Method::NoTolerance);
     for k in SamplerKind::ALL {
         assert_eq!(k.name().parse::<SamplerKind>().unwrap(), k);
     }

@@ -16,28 +16,20 @@ use unblock::detail::sidecar_edit::{save_key_tolerances, set_key_tolerance, Side
 use unblock::detail::{DetailRequest, Report};
 use unblock::model::method::Method;
 use unblock::tui::{action, draw, Action, App, Command, Focus, Reference};
-use unblock::watch::{
-    Daemon, Event, EventKind, JobError, JobSnapshot, JobState, StepProgress, WatchConfig,
-};
+use unblock::watch::{Daemon, Event, EventKind, JobError, JobSnapshot, JobState, StepProgress, WatchConfig};
 
 /// The clock of the constructed states (Unix seconds).
 const NOW: f64 = 1_750_000_000.0;
 
 fn sample(name: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("samples")
-        .join(name)
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("samples").join(name)
 }
 
 /// samples/NAME.bvh and NAME.toml copied into `dir`.
 fn copy_sample(dir: &Path, name: &str) -> PathBuf {
     let bvh = dir.join(format!("{name}.bvh"));
     std::fs::copy(sample(&format!("{name}.bvh")), &bvh).unwrap();
-    std::fs::copy(
-        sample(&format!("{name}.toml")),
-        dir.join(format!("{name}.toml")),
-    )
-    .unwrap();
+    std::fs::copy(sample(&format!("{name}.toml")), dir.join(format!("{name}.toml"))).unwrap();
     bvh
 }
 
@@ -49,9 +41,7 @@ fn render(app: &App, width: u16, height: u16) -> Buffer {
 
 /// The buffer as text, one string per row.
 fn rows(buf: &Buffer) -> Vec<String> {
-    (0..buf.area.height)
-        .map(|y| (0..buf.area.width).map(|x| buf[(x, y)].symbol()).collect())
-        .collect()
+    (0..buf.area.height).map(|y| (0..buf.area.width).map(|x| buf[(x, y)].symbol()).collect()).collect()
 }
 
 fn screen(buf: &Buffer) -> String {
@@ -60,16 +50,11 @@ fn screen(buf: &Buffer) -> String {
 
 /// First row holding `text`.
 fn row_of(buf: &Buffer, text: &str) -> usize {
-    rows(buf)
-        .iter()
-        .position(|r| r.contains(text))
-        .unwrap_or_else(|| panic!("no row holds {text:?}:\n{}", screen(buf)))
+    rows(buf).iter().position(|r| r.contains(text)).unwrap_or_else(|| panic!("no row holds {text:?}:\n{}", screen(buf)))
 }
 
 fn is_braille(s: &str) -> bool {
-    s.chars()
-        .next()
-        .is_some_and(|c| ('\u{2801}'..='\u{28ff}').contains(&c))
+    s.chars().next().is_some_and(|c| ('\u{2801}'..='\u{28ff}').contains(&c))
 }
 
 /// Braille cells in rows `rows` (any column), and those of colour `fg`.
@@ -168,12 +153,7 @@ fn every_state(dir: &Path) -> Vec<JobSnapshot> {
             j.method = Some(Method::Refine);
             j.method_label = Some("refine".into());
             match state {
-                JobState::Running => {
-                    j.progress = Some(StepProgress {
-                        done: 25,
-                        total: 50,
-                    })
-                }
+                JobState::Running => j.progress = Some(StepProgress { done: 25, total: 50 }),
                 JobState::Failed => {
                     j.error = Some(JobError {
                         file: Some(dir.join("bad.toml")),
@@ -198,32 +178,17 @@ fn job_list_shows_every_state_newest_first_failed_in_red() {
     app.set_jobs(jobs);
     let buf = render(&app, 100, 30);
     let text = screen(&buf);
-    for word in [
-        "▶ running",
-        "… queued",
-        "✗ failed",
-        "↻ superseded",
-        "✓ done",
-        "= unchanged",
-        "■ cancelled",
-    ] {
+    for word in ["▶ running", "… queued", "✗ failed", "↻ superseded", "✓ done", "= unchanged", "■ cancelled"] {
         assert!(text.contains(word), "{word} missing:\n{text}");
     }
     assert!(text.contains("7 jobs · 1 running · 1 failed"), "{text}");
     // Newest activity first: running (3 s ago) above queued (1 min) above failed (2 min).
-    let (run, queue, bad) = (
-        row_of(&buf, "run.bvh"),
-        row_of(&buf, "queue.bvh"),
-        row_of(&buf, "bad.bvh"),
-    );
+    let (run, queue, bad) = (row_of(&buf, "run.bvh"), row_of(&buf, "queue.bvh"), row_of(&buf, "bad.bvh"));
     assert!(run < queue && queue < bad, "order: {run} {queue} {bad}");
     // The running job's gauge, half done.
     let run_row = &rows(&buf)[run];
     assert!(run_row.contains("▰▰▰▱▱▱  50%"), "{run_row}");
-    assert!(
-        run_row.contains("3 s") && rows(&buf)[queue].contains("1 min"),
-        "{run_row}"
-    );
+    assert!(run_row.contains("3 s") && rows(&buf)[queue].contains("1 min"), "{run_row}");
     // The failed row is red.
     let x = rows(&buf)[bad].find("bad.bvh").unwrap();
     let x = rows(&buf)[bad][..x].chars().count() as u16;
@@ -252,10 +217,7 @@ fn job_list_at_80_by_24_is_exact() {
     ];
     assert_eq!(top, want, "\n{}", screen(&buf));
     let last = rows(&buf).pop().unwrap();
-    assert!(
-        last.contains("Enter open") && last.contains("q quit"),
-        "{last}"
-    );
+    assert!(last.contains("Enter open") && last.contains("q quit"), "{last}");
 }
 
 #[test]
@@ -263,31 +225,13 @@ fn progress_events_move_the_gauge_and_events_fill_the_log() {
     let tmp = tempfile::tempdir().unwrap();
     let mut app = App::new("/shots", "/shots/detailed", NOW);
     app.set_jobs(every_state(tmp.path()));
-    let ev = |kind| Event {
-        kind,
-        job: Some(10),
-        file: Some("run.bvh".into()),
-        t: NOW,
-    };
-    app.on_event(&ev(EventKind::Progress {
-        done: 40,
-        total: 50,
-    }));
+    let ev = |kind| Event { kind, job: Some(10), file: Some("run.bvh".into()), t: NOW };
+    app.on_event(&ev(EventKind::Progress { done: 40, total: 50 }));
     app.on_event(&ev(EventKind::Superseded { run: 1 }));
-    app.on_event(&Event {
-        kind: EventKind::Warning {
-            message: "watcher: overflow".into(),
-        },
-        job: None,
-        file: None,
-        t: NOW,
-    });
+    app.on_event(&Event { kind: EventKind::Warning { message: "watcher: overflow".into() }, job: None, file: None, t: NOW });
     let text = screen(&render(&app, 100, 30));
     assert!(text.contains("▰▰▰▰▰▱  80%"), "{text}");
-    assert!(
-        text.contains("run.bvh superseded by a newer save"),
-        "{text}"
-    );
+    assert!(text.contains("run.bvh superseded by a newer save"), "{text}");
     assert!(text.contains("warning: watcher: overflow"), "{text}");
     // The loop ticks fast only while something runs, else when an age label would change.
     assert!(app.busy());
@@ -315,11 +259,7 @@ fn selected_job_shows_retiming_quality_chart_and_figure() {
     let text = screen(&buf);
     // The retiming table: key, authored, detailed, signed shift with its arrow, tolerance, KE.
     let header = row_of(&buf, "Key Auth");
-    assert!(
-        rows(&buf)[header].contains("Det")
-            && rows(&buf)[header].contains("Shift")
-            && rows(&buf)[header].contains("KE m")
-    );
+    assert!(rows(&buf)[header].contains("Det") && rows(&buf)[header].contains("Shift") && rows(&buf)[header].contains("KE m"));
     let k3 = &rows(&buf)[row_of(&buf, "›3")];
     for cell in ["20", "23", "→ +3", "0.90", "0.061"] {
         assert!(k3.contains(cell), "{cell} missing in {k3}");
@@ -327,69 +267,29 @@ fn selected_job_shows_retiming_quality_chart_and_figure() {
     assert!(rows(&buf)[row_of(&buf, " 4 ")].contains("← −2"), "{text}");
     // Quality beside the real-mocap reference.
     let real = Reference::bench();
-    assert!(
-        real.foot_skate.is_some() && real.jitter.is_some() && real.key_error_m.is_some(),
-        "{real:?}"
-    );
+    assert!(real.foot_skate.is_some() && real.jitter.is_some() && real.key_error_m.is_some(), "{real:?}");
     let skate = &rows(&buf)[row_of(&buf, "FootSkate")];
-    assert!(
-        skate.contains("0.020") && skate.contains(&format!("{:.3}", real.foot_skate.unwrap())),
-        "{skate}"
-    );
-    assert!(
-        rows(&buf)[row_of(&buf, "Jitter ")].contains("35.1"),
-        "{text}"
-    );
+    assert!(skate.contains("0.020") && skate.contains(&format!("{:.3}", real.foot_skate.unwrap())), "{skate}");
+    assert!(rows(&buf)[row_of(&buf, "Jitter ")].contains("35.1"), "{text}");
     assert!(rows(&buf)[row_of(&buf, "KE  ")].contains("0.038"), "{text}"); // mean of the five
                                                                            // The chart, with its curves and key ticks, above the figure.
-    let (chart, figure) = (
-        row_of(&buf, "Joint speed"),
-        row_of(&buf, "Key 3 authored f20 → detailed f23"),
-    );
+    let (chart, figure) = (row_of(&buf, "Joint speed"), row_of(&buf, "Key 3 authored f20 → detailed f23"));
     assert!(chart < figure);
-    assert!(
-        braille(&buf, chart + 1..figure, Some(Color::Cyan)) > 10,
-        "no detailed curve:\n{text}"
-    );
-    assert!(
-        braille(&buf, chart + 1..figure, Some(Color::LightYellow)) > 0,
-        "no authored ticks:\n{text}"
-    );
-    assert!(
-        braille(&buf, chart + 1..figure, Some(Color::LightGreen)) > 0,
-        "no landed ticks:\n{text}"
-    );
+    assert!(braille(&buf, chart + 1..figure, Some(Color::Cyan)) > 10, "no detailed curve:\n{text}");
+    assert!(braille(&buf, chart + 1..figure, Some(Color::LightYellow)) > 0, "no authored ticks:\n{text}");
+    assert!(braille(&buf, chart + 1..figure, Some(Color::LightGreen)) > 0, "no landed ticks:\n{text}");
     // The stick figures: authored (yellow) and detailed (cyan), front and side, on a floor line.
     let log = row_of(&buf, " Log ");
-    assert!(
-        rows(&buf)[figure + 1].contains("front") && rows(&buf)[figure + 1].contains("side"),
-        "{text}"
-    );
-    assert!(
-        braille(&buf, figure + 1..log, Some(Color::Yellow))
-            + braille(&buf, figure + 1..log, Some(Color::LightYellow))
-            > 20,
-        "{text}"
-    );
-    assert!(
-        braille(&buf, figure + 1..log, Some(Color::Cyan))
-            + braille(&buf, figure + 1..log, Some(Color::LightCyan))
-            > 20,
-        "{text}"
-    );
-    assert!(
-        braille(&buf, figure + 1..log, Some(Color::DarkGray)) >= 4,
-        "no floor line:\n{text}"
-    );
+    assert!(rows(&buf)[figure + 1].contains("front") && rows(&buf)[figure + 1].contains("side"), "{text}");
+    assert!(braille(&buf, figure + 1..log, Some(Color::Yellow)) + braille(&buf, figure + 1..log, Some(Color::LightYellow)) > 20, "{text}");
+    assert!(braille(&buf, figure + 1..log, Some(Color::Cyan)) + braille(&buf, figure + 1..log, Some(Color::LightCyan)) > 20, "{text}");
+    assert!(braille(&buf, figure + 1..log, Some(Color::DarkGray)) >= 4, "no floor line:\n{text}");
     // Every size from small to large draws (no panic) and keeps the essentials at 80 x 24.
     for (w, h) in [(80, 24), (120, 40), (60, 16), (20, 6)] {
         let text = screen(&render(&app, w, h));
         if (w, h) == (80, 24) {
             assert!(
-                text.contains("Retiming")
-                    && text.contains("Speed ━block")
-                    && text.contains("Key 3")
-                    && text.contains("FootSkate"),
+                text.contains("Retiming") && text.contains("Speed ━block") && text.contains("Key 3") && text.contains("FootSkate"),
                 "{text}"
             );
         }
@@ -410,10 +310,7 @@ fn failed_job_shows_its_error_in_full() {
     let bad_toml = tmp.path().join("bad.toml").display().to_string();
     let file = row_of(&buf, &format!("File     {bad_toml}"));
     assert!(rows(&buf)[file + 1].starts_with("Line     3 "), "{text}");
-    let message = row_of(
-        &buf,
-        "Message  unknown field `tolerence`, expected `tolerance`",
-    );
+    let message = row_of(&buf, "Message  unknown field `tolerence`, expected `tolerance`");
     let x = rows(&buf)[message].find("unknown").unwrap() as u16;
     assert_eq!(buf[(x, message as u16)].fg, Color::Red);
 }
@@ -427,10 +324,7 @@ fn keys_map_to_actions_and_commands() {
     assert_eq!(code(KeyCode::Enter), Some(Action::Open));
     assert_eq!(code(KeyCode::Esc), Some(Action::Back));
     assert_eq!(code(KeyCode::Char('x')), None);
-    assert_eq!(
-        action(KeyEvent::new(KeyCode::Char('c'), KeyModifiers::CONTROL)),
-        Some(Action::Quit)
-    );
+    assert_eq!(action(KeyEvent::new(KeyCode::Char('c'), KeyModifiers::CONTROL)), Some(Action::Quit));
     for (c, a) in [
         ('r', Action::Rerun),
         ('m', Action::CycleMethod),
@@ -452,10 +346,7 @@ fn keys_map_to_actions_and_commands() {
     app.on_action(key('m'));
     assert_eq!(app.rerun_method(1), Some(Method::Blend));
     let text = screen(&render(&app, 100, 30));
-    assert!(
-        text.contains("→ blend") && text.contains("r runs blend"),
-        "{text}"
-    );
+    assert!(text.contains("→ blend") && text.contains("r runs blend"), "{text}");
     match app.on_action(key('r')) {
         Some(Command::Rerun { input, request }) => {
             assert_eq!(input, tmp.path().join("kick.bvh"));
@@ -471,10 +362,7 @@ fn keys_map_to_actions_and_commands() {
     // ? shows the help page; any key closes it.
     app.on_action(key('?'));
     let text = screen(&render(&app, 80, 24));
-    assert!(
-        text.contains(" Keys ") && text.contains("save the tolerance edits"),
-        "{text}"
-    );
+    assert!(text.contains(" Keys ") && text.contains("save the tolerance edits"), "{text}");
     assert_eq!(app.on_action(Action::Down), None);
     assert!(!screen(&render(&app, 80, 24)).contains(" Keys "));
     assert_eq!(app.on_action(key('q')), Some(Command::Quit));
@@ -498,10 +386,7 @@ fn tolerance_edit_is_saved_into_the_sidecar_keeping_its_comments() {
     app.on_action(key('+'));
     assert_eq!(app.edits(1).unwrap().get(&20), Some(&0.95));
     let text = screen(&render(&app, 100, 30));
-    assert!(
-        text.contains("0.95*") && text.contains("1 unsaved edit"),
-        "{text}"
-    );
+    assert!(text.contains("0.95*") && text.contains("1 unsaved edit"), "{text}");
     app.on_action(key('s'));
     assert!(app.edits(1).is_none(), "{:?}", app.log().last());
     let saved = std::fs::read_to_string(tmp.path().join("kick.toml")).unwrap();
@@ -510,42 +395,27 @@ fn tolerance_edit_is_saved_into_the_sidecar_keeping_its_comments() {
     assert!(app.log().last().unwrap().text.contains("saved kick.toml"));
     // s with nothing to save writes nothing.
     app.on_action(key('s'));
-    assert_eq!(
-        std::fs::read_to_string(tmp.path().join("kick.toml")).unwrap(),
-        want
-    );
+    assert_eq!(std::fs::read_to_string(tmp.path().join("kick.toml")).unwrap(), want);
 }
 
 #[test]
 fn sidecar_edits_keep_layout_and_are_validated() {
     // Update in place: the value's comment stays.
     let text = "seed = 3 # mine\n\n[[key]]\nframe = 24\ntolerance = 0.9   # tight\n";
-    assert_eq!(
-        set_key_tolerance(text, 24, 0.75).unwrap(),
-        "seed = 3 # mine\n\n[[key]]\nframe = 24\ntolerance = 0.75   # tight\n"
-    );
+    assert_eq!(set_key_tolerance(text, 24, 0.75).unwrap(), "seed = 3 # mine\n\n[[key]]\nframe = 24\ntolerance = 0.75   # tight\n");
     // A new key after the existing ones, before later tables.
     let text = "# jump\n[[key]]\nframe = 24\ntolerance = 0.9\n\n[rig]\nup = \"y\"\n";
-    assert_eq!(set_key_tolerance(text, 14, 0.5).unwrap(), "# jump\n[[key]]\nframe = 24\ntolerance = 0.9\n\n[[key]]\nframe = 14\ntolerance = 0.5\n\n[rig]\nup = \"y\"\n");
+    assert_eq!(
+        set_key_tolerance(text, 14, 0.5).unwrap(),
+        "# jump\n[[key]]\nframe = 24\ntolerance = 0.9\n\n[[key]]\nframe = 14\ntolerance = 0.5\n\n[rig]\nup = \"y\"\n"
+    );
     // No sidecar text yet; the shortest decimal of the f32.
-    assert_eq!(
-        set_key_tolerance("", 12, 0.95).unwrap(),
-        "[[key]]\nframe = 12\ntolerance = 0.95\n"
-    );
+    assert_eq!(set_key_tolerance("", 12, 0.95).unwrap(), "[[key]]\nframe = 12\ntolerance = 0.95\n");
     // Inline-table form.
-    assert_eq!(
-        set_key_tolerance("key = [{ frame = 3, tolerance = 0.2 }]\n", 3, 0.4).unwrap(),
-        "key = [{ frame = 3, tolerance = 0.4 }]\n"
-    );
+    assert_eq!(set_key_tolerance("key = [{ frame = 3, tolerance = 0.2 }]\n", 3, 0.4).unwrap(), "key = [{ frame = 3, tolerance = 0.4 }]\n");
     // Refusals.
-    assert!(matches!(
-        set_key_tolerance("", 1, 1.5),
-        Err(SidecarEditError::Tolerance { .. })
-    ));
-    assert!(matches!(
-        set_key_tolerance("key = 3\n", 1, 0.5),
-        Err(SidecarEditError::Shape { .. })
-    ));
+    assert!(matches!(set_key_tolerance("", 1, 1.5), Err(SidecarEditError::Tolerance { .. })));
+    assert!(matches!(set_key_tolerance("key = 3\n", 1, 0.5), Err(SidecarEditError::Shape { .. })));
     match set_key_tolerance("seed = 1\n[[key]\n", 1, 0.5) {
         Err(SidecarEditError::Syntax { line, .. }) => assert_eq!(line, 2),
         other => panic!("{other:?}"),
@@ -556,10 +426,7 @@ fn sidecar_edits_keep_layout_and_are_validated() {
     let bvh = copy_sample(tmp.path(), "jump");
     let path = save_key_tolerances(&bvh, &[(24, 0.6), (14, 0.7)]).unwrap();
     let saved = std::fs::read_to_string(&path).unwrap();
-    assert!(
-        saved.starts_with("# Standing jump. Keys listed explicitly"),
-        "{saved}"
-    );
+    assert!(saved.starts_with("# Standing jump. Keys listed explicitly"), "{saved}");
     let clip = unblock::motion::bvh::Bvh::load(&bvh).unwrap();
     let side = Sidecar::parse(&saved, &path, &clip.joint_names(), clip.num_frames()).unwrap();
     assert_eq!(side.key_override(24).unwrap().tolerance, Some(0.6));
@@ -574,33 +441,18 @@ fn sidecar_edits_keep_layout_and_are_validated() {
 
 #[test]
 fn reference_values_are_read_loosely() {
-    let r = Reference::from_json(
-        r#"{"rows": [{"method": "real clips", "footskate": 0.1, "jitter": "n/a"}]}"#,
-    );
-    assert_eq!(
-        r,
-        Reference {
-            foot_skate: Some(0.1),
-            jitter: None,
-            key_error_m: None
-        }
-    );
+    let r = Reference::from_json(r#"{"rows": [{"method": "real clips", "footskate": 0.1, "jitter": "n/a"}]}"#);
+    assert_eq!(r, Reference { foot_skate: Some(0.1), jitter: None, key_error_m: None });
     assert_eq!(Reference::from_json("[1, 2]"), Reference::default());
     assert_eq!(Reference::from_json("not json"), Reference::default());
 }
 
 /// Events until one matching `want` (60 s at most on a busy two-core machine).
-fn wait_for(
-    events: &Receiver<Event>,
-    seen: &mut Vec<Event>,
-    want: impl Fn(&Event) -> bool,
-) -> Event {
+fn wait_for(events: &Receiver<Event>, seen: &mut Vec<Event>, want: impl Fn(&Event) -> bool) -> Event {
     let deadline = Instant::now() + Duration::from_secs(60);
     loop {
         let left = deadline.saturating_duration_since(Instant::now());
-        let e = events
-            .recv_timeout(left)
-            .unwrap_or_else(|_| panic!("timed out; seen: {seen:#?}"));
+        let e = events.recv_timeout(left).unwrap_or_else(|_| panic!("timed out; seen: {seen:#?}"));
         seen.push(e.clone());
         if want(&e) {
             return e;
@@ -614,24 +466,11 @@ fn real_daemon_end_to_end_edit_save_and_rerun() {
     let dir = tmp.path().canonicalize().unwrap().join("shots");
     std::fs::create_dir(&dir).unwrap();
     copy_sample(&dir, "kick");
-    std::fs::write(
-        dir.join("bad.bvh"),
-        "HIERARCHY\nROOT hip\n{\n  OFFSET 0 0\n",
-    )
-    .unwrap();
-    let daemon = Daemon::start(WatchConfig {
-        quiet_ms: 100,
-        ..WatchConfig::new(&dir)
-    })
-    .unwrap();
+    std::fs::write(dir.join("bad.bvh"), "HIERARCHY\nROOT hip\n{\n  OFFSET 0 0\n").unwrap();
+    let daemon = Daemon::start(WatchConfig { quiet_ms: 100, ..WatchConfig::new(&dir) }).unwrap();
     let events = daemon.events();
     let mut seen = Vec::new();
-    let now = || {
-        std::time::SystemTime::now()
-            .duration_since(std::time::UNIX_EPOCH)
-            .unwrap()
-            .as_secs_f64()
-    };
+    let now = || std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).unwrap().as_secs_f64();
     wait_for(&events, &mut seen, |e| matches!(e.kind, EventKind::Idle));
     let mut app = App::new(daemon.dir(), daemon.out_dir(), now());
     for e in &seen {
@@ -640,106 +479,41 @@ fn real_daemon_end_to_end_edit_save_and_rerun() {
     app.set_jobs(daemon.jobs());
     let buf = render(&app, 100, 30);
     let text = screen(&buf);
-    assert!(
-        text.contains("✓ done") && text.contains("✗ failed"),
-        "{text}"
-    );
-    assert!(
-        text.contains("kick.bvh done in") && text.contains("bad.bvh failed"),
-        "{text}"
-    );
+    assert!(text.contains("✓ done") && text.contains("✗ failed"), "{text}");
+    assert!(text.contains("kick.bvh done in") && text.contains("bad.bvh failed"), "{text}");
     // Select kick, open it; its real report's keys are in the table.
     while app.selected_job().unwrap().file != Path::new("kick.bvh") {
         app.on_action(Action::Down);
     }
     let report = app.selected_job().unwrap().report.clone().unwrap();
-    assert_eq!(
-        report
-            .keys
-            .iter()
-            .map(|k| k.authored_frame)
-            .collect::<Vec<_>>(),
-        [0, 12, 20, 32, 46]
-    );
+    assert_eq!(report.keys.iter().map(|k| k.authored_frame).collect::<Vec<_>>(), [0, 12, 20, 32, 46]);
     app.on_action(Action::Open);
     let buf = render(&app, 100, 30);
     let k1 = report.keys[0].detailed_frame.to_string();
-    assert!(
-        rows(&buf)[row_of(&buf, "›1")].contains(&k1),
-        "{}",
-        screen(&buf)
-    );
-    let (chart, figure) = (
-        row_of(&buf, "Joint speed"),
-        row_of(&buf, "Key 1 authored f0"),
-    );
-    assert!(
-        braille(&buf, chart + 1..figure, Some(Color::Cyan)) > 10,
-        "no detailed curve:\n{}",
-        screen(&buf)
-    );
-    assert!(
-        braille(&buf, chart + 1..figure, Some(Color::Yellow)) > 10,
-        "no blocking curve:\n{}",
-        screen(&buf)
-    );
-    assert!(
-        braille(&buf, figure + 1..30, Some(Color::Cyan)) > 10,
-        "no detailed figure:\n{}",
-        screen(&buf)
-    );
+    assert!(rows(&buf)[row_of(&buf, "›1")].contains(&k1), "{}", screen(&buf));
+    let (chart, figure) = (row_of(&buf, "Joint speed"), row_of(&buf, "Key 1 authored f0"));
+    assert!(braille(&buf, chart + 1..figure, Some(Color::Cyan)) > 10, "no detailed curve:\n{}", screen(&buf));
+    assert!(braille(&buf, chart + 1..figure, Some(Color::Yellow)) > 10, "no blocking curve:\n{}", screen(&buf));
+    assert!(braille(&buf, figure + 1..30, Some(Color::Cyan)) > 10, "no detailed figure:\n{}", screen(&buf));
     // Raise key 3's tolerance (frame 20) and save: the daemon re-runs it from the sidecar change.
     app.on_action(Action::Down);
     app.on_action(Action::Down);
     app.on_action(key('+'));
     app.on_action(key('s'));
-    assert!(std::fs::read_to_string(dir.join("kick.toml"))
-        .unwrap()
-        .contains("frame = 20\ntolerance = 0.9\n[key.joints]"));
+    assert!(std::fs::read_to_string(dir.join("kick.toml")).unwrap().contains("frame = 20\ntolerance = 0.9\n[key.joints]"));
     let kick = |e: &Event| e.file.as_deref() == Some(Path::new("kick.bvh"));
-    wait_for(&events, &mut seen, |e| {
-        kick(e)
-            && matches!(
-                e.kind,
-                EventKind::Queued {
-                    reason: unblock::watch::QueueReason::Changed
-                }
-            )
-    });
-    wait_for(&events, &mut seen, |e| {
-        kick(e) && matches!(e.kind, EventKind::Done { .. })
-    });
+    wait_for(&events, &mut seen, |e| kick(e) && matches!(e.kind, EventKind::Queued { reason: unblock::watch::QueueReason::Changed }));
+    wait_for(&events, &mut seen, |e| kick(e) && matches!(e.kind, EventKind::Done { .. }));
     app.set_jobs(daemon.jobs());
     let after = app.selected_job().unwrap().report.clone().unwrap();
-    assert!(
-        after.keys[2].tolerance > report.keys[2].tolerance,
-        "{} -> {}",
-        report.keys[2].tolerance,
-        after.keys[2].tolerance
-    );
+    assert!(after.keys[2].tolerance > report.keys[2].tolerance, "{} -> {}", report.keys[2].tolerance, after.keys[2].tolerance);
     // m + r: a re-run with the next method, through the job API.
     app.on_action(key('m'));
-    let Some(Command::Rerun { input, request }) = app.on_action(key('r')) else {
-        panic!("no re-run")
-    };
+    let Some(Command::Rerun { input, request }) = app.on_action(key('r')) else { panic!("no re-run") };
     daemon.rerun(&input, request).unwrap();
-    let done = wait_for(&events, &mut seen, |e| {
-        kick(e) && matches!(e.kind, EventKind::Done { .. })
-    });
-    assert!(
-        matches!(
-            done.kind,
-            EventKind::Done {
-                method: Method::NoTolerance,
-                ..
-            }
-        ),
-        "{done:?}"
-    );
+    let done = wait_for(&events, &mut seen, |e| kick(e) && matches!(e.kind, EventKind::Done { .. }));
+    assert!(matches!(done.kind, EventKind::Done { method: Method::NoTolerance, .. }), "{done:?}");
     app.set_jobs(daemon.jobs());
-    assert_eq!(
-        app.selected_job().unwrap().method,
-        Some(Method::NoTolerance)
-    );
+    assert_eq!(app.selected_job().unwrap().method, Some(Method::NoTolerance));
     assert!(screen(&render(&app, 80, 24)).contains("no-tolerance"));
 }

@@ -29,26 +29,16 @@ use unblock::motion::skeleton::{self, CANONICAL, NUM_JOINTS};
 const HEIGHT_TOLERANCE_CM: f64 = 10.0;
 
 fn wild(file: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("tests/data/wild")
-        .join(file)
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/wild").join(file)
 }
 
 fn unblock(args: &[&str]) -> Output {
     // The shipped model: the one built into the binary, whatever the environment says.
-    Command::new(env!("CARGO_BIN_EXE_unblock"))
-        .args(args)
-        .env_remove("UNBLOCK_MODEL")
-        .output()
-        .expect("the unblock binary runs")
+    Command::new(env!("CARGO_BIN_EXE_unblock")).args(args).env_remove("UNBLOCK_MODEL").output().expect("the unblock binary runs")
 }
 
 fn text(o: &Output) -> String {
-    format!(
-        "{}{}",
-        String::from_utf8_lossy(&o.stdout),
-        String::from_utf8_lossy(&o.stderr)
-    )
+    format!("{}{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr))
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -157,10 +147,7 @@ fn refused(line: usize, words: &'static [&'static str]) -> Outcome {
 
 enum Outcome {
     Detailed(Detailed),
-    Refused {
-        line: usize,
-        words: &'static [&'static str],
-    },
+    Refused { line: usize, words: &'static [&'static str] },
 }
 
 impl From<Detailed> for Outcome {
@@ -189,10 +176,7 @@ fn below(bvh: &Bvh, mut j: usize, ancestor: usize) -> bool {
 /// the hips does not count) at a frame, along `up`.
 fn heights(bvh: &Bvh, f: usize, hips: usize, d: &Detailed) -> (f64, f64) {
     let p = bvh_world_positions(bvh, f);
-    let low = (0..p.len())
-        .filter(|&j| below(bvh, j, hips))
-        .map(|j| p[j][d.up])
-        .fold(f64::INFINITY, f64::min);
+    let low = (0..p.len()).filter(|&j| below(bvh, j, hips)).map(|j| p[j][d.up]).fold(f64::INFINITY, f64::min);
     (p[hips][d.up] * d.cm_per_unit, low * d.cm_per_unit)
 }
 
@@ -208,11 +192,7 @@ fn template_keys() -> &'static [[Mat3; NUM_JOINTS]] {
     static KEYS: OnceLock<Vec<[Mat3; NUM_JOINTS]>> = OnceLock::new();
     KEYS.get_or_init(|| {
         let shot = Shot::open(&wild("units_cm.bvh")).expect("the reference file opens");
-        shot.blocking
-            .keys
-            .iter()
-            .map(|k| shot.canonical.rot[k.frame])
-            .collect()
+        shot.blocking.keys.iter().map(|k| shot.canonical.rot[k.frame]).collect()
     })
 }
 
@@ -222,17 +202,10 @@ fn check_canonical_keys(file: &str) {
     let shot = Shot::open(&wild(file)).unwrap_or_else(|e| panic!("{file}: {e}"));
     let reference = template_keys();
     let keys: Vec<usize> = shot.blocking.keys.iter().map(|k| k.frame).collect();
-    assert!(
-        keys.len() >= reference.len(),
-        "{file}: keys {keys:?} ({})",
-        shot.blocking.source
-    );
+    assert!(keys.len() >= reference.len(), "{file}: keys {keys:?} ({})", shot.blocking.source);
     let mut off = Vec::new();
     for (i, (&f, want)) in keys.iter().zip(reference).enumerate() {
-        let mapped = CANONICAL
-            .iter()
-            .enumerate()
-            .filter(|(c, _)| shot.mapping.map.source[*c].is_some());
+        let mapped = CANONICAL.iter().enumerate().filter(|(c, _)| shot.mapping.map.source[*c].is_some());
         for (c, joint) in mapped {
             let deg = rotation_angle_deg(&mat_mul(&transpose(&want[c]), &shot.canonical.rot[f][c]));
             if deg > CANONICAL_TOLERANCE_DEG {
@@ -253,43 +226,24 @@ fn check_canonical_keys(file: &str) {
 
 fn check_detailed(file: &str, d: &Detailed) {
     let path = wild(file);
-    let mut input =
-        Bvh::load(&path).unwrap_or_else(|e| panic!("{file}: the reader refuses it: {e}"));
+    let mut input = Bvh::load(&path).unwrap_or_else(|e| panic!("{file}: the reader refuses it: {e}"));
     if let Some(r) = d.sidecar_reading {
         input.position_reading = r;
     }
     if let Some(r) = d.reading {
-        assert_eq!(
-            input.position_reading,
-            r,
-            "{file}: position channels read as {}",
-            input.position_reading.name()
-        );
+        assert_eq!(input.position_reading, r, "{file}: position channels read as {}", input.position_reading.name());
     }
-    let hips = input
-        .joint_index(d.hips)
-        .unwrap_or_else(|| panic!("{file}: no joint {}", d.hips));
-    let top = input
-        .joint_index(d.top)
-        .unwrap_or_else(|| panic!("{file}: no joint {}", d.top));
+    let hips = input.joint_index(d.hips).unwrap_or_else(|| panic!("{file}: no joint {}", d.hips));
+    let top = input.joint_index(d.top).unwrap_or_else(|| panic!("{file}: no joint {}", d.top));
     if let Some(cm) = d.hip_cm {
         let (h, _) = heights(&input, 0, hips, d);
-        assert!(
-            (h - cm).abs() < 3.0,
-            "{file}: hips at {h:.1} cm at frame 0, expected ~{cm} cm"
-        );
+        assert!((h - cm).abs() < 3.0, "{file}: hips at {h:.1} cm at frame 0, expected ~{cm} cm");
     }
     if !d.mapped.is_empty() {
-        let map =
-            skeleton::map_bvh(&input, &Default::default(), file).unwrap_or_else(|e| panic!("{e}"));
+        let map = skeleton::map_bvh(&input, &Default::default(), file).unwrap_or_else(|e| panic!("{e}"));
         for (canonical, joint) in d.mapped {
             let s = map.source[skeleton::index_of(canonical).unwrap()];
-            assert_eq!(
-                s.map(|s| input.joints[s].name.as_str()),
-                Some(*joint),
-                "{file}: {canonical} (convention {})",
-                map.convention
-            );
+            assert_eq!(s.map(|s| input.joints[s].name.as_str()), Some(*joint), "{file}: {canonical} (convention {})", map.convention);
         }
     }
 
@@ -299,37 +253,16 @@ fn check_detailed(file: &str, d: &Detailed) {
 
     let dir = tempfile::tempdir().unwrap();
     let out_path = dir.path().join("out.bvh");
-    let o = unblock(&[
-        "detail",
-        path.to_str().unwrap(),
-        "--out",
-        out_path.to_str().unwrap(),
-    ]);
+    let o = unblock(&["detail", path.to_str().unwrap(), "--out", out_path.to_str().unwrap()]);
     let said = text(&o);
-    assert!(
-        o.status.success(),
-        "{file}: detail failed ({}):\n{said}",
-        o.status
-    );
-    let out = Bvh::load(&out_path)
-        .unwrap_or_else(|e| panic!("{file}: the output does not read back: {e}"));
-    let report: serde_json::Value = serde_json::from_slice(
-        &std::fs::read(dir.path().join("out.report.json")).expect("a report"),
-    )
-    .expect("report JSON");
+    assert!(o.status.success(), "{file}: detail failed ({}):\n{said}", o.status);
+    let out = Bvh::load(&out_path).unwrap_or_else(|e| panic!("{file}: the output does not read back: {e}"));
+    let report: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.path().join("out.report.json")).expect("a report")).expect("report JSON");
 
     // Same structure.
-    assert_eq!(
-        out.joint_names(),
-        input.joint_names(),
-        "{file}: joint names"
-    );
-    let channels = |b: &Bvh| {
-        b.joints
-            .iter()
-            .map(|j| j.channels.clone())
-            .collect::<Vec<_>>()
-    };
+    assert_eq!(out.joint_names(), input.joint_names(), "{file}: joint names");
+    let channels = |b: &Bvh| b.joints.iter().map(|j| j.channels.clone()).collect::<Vec<_>>();
     assert_eq!(channels(&out), channels(&input), "{file}: channels");
     assert_eq!(out.num_frames(), input.num_frames(), "{file}: frame count");
     assert!(
@@ -338,33 +271,21 @@ fn check_detailed(file: &str, d: &Detailed) {
         out.frame_time,
         input.frame_time
     );
-    assert!(
-        out.motion.iter().all(|v| v.is_finite()),
-        "{file}: non-finite values"
-    );
+    assert!(out.motion.iter().all(|v| v.is_finite()), "{file}: non-finite values");
 
     // Keys.
-    let keys: Vec<usize> = report["keys"]
-        .as_array()
-        .expect("keys")
-        .iter()
-        .map(|k| k["authored_frame"].as_u64().unwrap() as usize)
-        .collect();
+    let keys: Vec<usize> =
+        report["keys"].as_array().expect("keys").iter().map(|k| k["authored_frame"].as_u64().unwrap() as usize).collect();
     assert!(!keys.is_empty(), "{file}: no keys in the report");
     let keys_from = report["keys_from"].as_str().unwrap_or("");
     if let Some(src) = d.keys_from {
-        assert!(
-            keys_from.starts_with(src),
-            "{file}: keys from '{keys_from}', expected '{src}...'"
-        );
+        assert!(keys_from.starts_with(src), "{file}: keys from '{keys_from}', expected '{src}...'");
     }
     if let Some(n) = d.key_count {
         assert_eq!(keys.len(), n, "{file}: keys {keys:?} ({keys_from})");
     }
     if let Some(w) = d.warning {
-        let warnings: Vec<&str> = report["warnings"].as_array().map_or(Vec::new(), |a| {
-            a.iter().filter_map(|w| w.as_str()).collect()
-        });
+        let warnings: Vec<&str> = report["warnings"].as_array().map_or(Vec::new(), |a| a.iter().filter_map(|w| w.as_str()).collect());
         assert!(
             said.contains(w) || warnings.iter().any(|x| x.contains(w)),
             "{file}: no warning mentioning '{w}':\n{said}\nreport warnings: {warnings:?}"
@@ -381,17 +302,10 @@ fn check_detailed(file: &str, d: &Detailed) {
         let (ho, lo) = heights(&out, k, hips, d);
         worst = (worst.0.max((ho - hi).abs()), worst.1.max((lo - li).abs()));
         if (ho - hi).abs() > HEIGHT_TOLERANCE_CM || (lo - li).abs() > HEIGHT_TOLERANCE_CM {
-            wrong.push(format!(
-                "key {k}: hips {hi:.1} -> {ho:.1} cm, lowest joint {li:.1} -> {lo:.1} cm"
-            ));
+            wrong.push(format!("key {k}: hips {hi:.1} -> {ho:.1} cm, lowest joint {li:.1} -> {lo:.1} cm"));
         }
     }
-    eprintln!(
-        "{file}: {} keys ({keys_from}), height change at most {:.1} cm (hips), {:.1} cm (lowest)",
-        keys.len(),
-        worst.0,
-        worst.1
-    );
+    eprintln!("{file}: {} keys ({keys_from}), height change at most {:.1} cm (hips), {:.1} cm (lowest)", keys.len(), worst.0, worst.1);
     assert!(
         wrong.is_empty(),
         "{file}: heights moved more than {HEIGHT_TOLERANCE_CM} cm ({} reading):\n{}",
@@ -417,33 +331,16 @@ fn check_refused(file: &str, line: usize, words: &[&str]) {
     let path = wild(file);
     let dir = tempfile::tempdir().unwrap();
     let out_path = dir.path().join("out.bvh");
-    let o = unblock(&[
-        "detail",
-        path.to_str().unwrap(),
-        "--out",
-        out_path.to_str().unwrap(),
-    ]);
+    let o = unblock(&["detail", path.to_str().unwrap(), "--out", out_path.to_str().unwrap()]);
     let said = text(&o);
-    assert!(
-        !o.status.success(),
-        "{file}: detailed, expected a refusal:\n{said}"
-    );
+    assert!(!o.status.success(), "{file}: detailed, expected a refusal:\n{said}");
     assert!(!said.contains("panicked"), "{file}: {said}");
     let tag = format!("{}:{line}:", path.display());
-    assert!(
-        said.contains(&tag),
-        "{file}: the message should name '{tag}':\n{said}"
-    );
+    assert!(said.contains(&tag), "{file}: the message should name '{tag}':\n{said}");
     for w in words {
-        assert!(
-            said.to_lowercase().contains(&w.to_lowercase()),
-            "{file}: the message should mention '{w}':\n{said}"
-        );
+        assert!(said.to_lowercase().contains(&w.to_lowercase()), "{file}: the message should mention '{w}':\n{said}");
     }
-    let left: Vec<_> = std::fs::read_dir(dir.path())
-        .unwrap()
-        .map(|e| e.unwrap().file_name())
-        .collect();
+    let left: Vec<_> = std::fs::read_dir(dir.path()).unwrap().map(|e| e.unwrap().file_name()).collect();
     assert!(left.is_empty(), "{file}: a refusal wrote {left:?}");
 }
 
@@ -594,15 +491,8 @@ fn every_file_has_a_case() {
             uncovered.push(name);
         }
     }
-    assert!(
-        uncovered.is_empty(),
-        "files in {} without a case in tests/wild.rs: {uncovered:?}",
-        dir.display()
-    );
+    assert!(uncovered.is_empty(), "files in {} without a case in tests/wild.rs: {uncovered:?}", dir.display());
     for f in FILES {
-        assert!(
-            wild(f).is_file(),
-            "{f}: listed but missing (run `cargo run --release --example make_wild`)"
-        );
+        assert!(wild(f).is_file(), "{f}: listed but missing (run `cargo run --release --example make_wild`)");
     }
 }

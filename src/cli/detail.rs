@@ -107,7 +107,12 @@ fn detail_one(prior: &Prior, file: &Path, a: &DetailArgs, request: &DetailReques
         shot = shot.with_keys(spec)?;
     }
     if shot.blocking.source != "stepped" {
-        println!("{}: keys {} ({})", file.display(), shot.blocking.keys.iter().map(|k| k.frame.to_string()).collect::<Vec<_>>().join(", "), shot.blocking.source);
+        println!(
+            "{}: keys {} ({})",
+            file.display(),
+            shot.blocking.keys.iter().map(|k| k.frame.to_string()).collect::<Vec<_>>().join(", "),
+            shot.blocking.source
+        );
     }
     let opts = DetailOptions::resolve(&shot, request).map_err(flag_error)?;
     let outs = detail::output_paths(file, a.out.as_deref(), a.samples)?;
@@ -120,9 +125,17 @@ fn detail_one(prior: &Prior, file: &Path, a: &DetailArgs, request: &DetailReques
         let report = done.write(out)?;
         println!("wrote {} ({:.2} s, {} keys)", out.display(), done.report.timing.total_s, done.report.keys.len());
         for k in &done.report.keys {
-            println!("  key {:>5} -> {:>5} ({:+} frames), key error {:.3} m", k.authored_frame, k.detailed_frame, k.shift_frames, k.key_error_m);
+            println!(
+                "  key {:>5} -> {:>5} ({:+} frames), key error {:.3} m",
+                k.authored_frame, k.detailed_frame, k.shift_frames, k.key_error_m
+            );
         }
-        println!("  foot skate {:.4}, jitter {:.2} m/s^3, report {}", done.report.metrics.foot_skate, done.report.metrics.jitter, report.display());
+        println!(
+            "  foot skate {:.4}, jitter {:.2} m/s^3, report {}",
+            done.report.metrics.foot_skate,
+            done.report.metrics.jitter,
+            report.display()
+        );
         for w in &done.report.warnings {
             println!("  warning: {w}");
         }

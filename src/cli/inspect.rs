@@ -109,10 +109,15 @@ pub fn render(a: &RenderArgs) -> Result<()> {
             None => (0, last),
         };
         let w = mapping.world_to_canonical;
-        let frames = (from..=to).map(|f| pose::bvh_world_positions(bvh, f).into_iter().map(|p| kinematics::mat_vec(&w, p)).collect()).collect();
+        let frames =
+            (from..=to).map(|f| pose::bvh_world_positions(bvh, f).into_iter().map(|p| kinematics::mat_vec(&w, p)).collect()).collect();
         let name = file.file_name().unwrap_or_default().to_string_lossy();
         if !a.body_only {
-            rows.push(Figure { label: format!("{name}: own rig ({})", mapping.map.convention), parents: bvh.joints.iter().map(|j| j.parent).collect(), frames });
+            rows.push(Figure {
+                label: format!("{name}: own rig ({})", mapping.map.convention),
+                parents: bvh.joints.iter().map(|j| j.parent).collect(),
+                frames,
+            });
         }
         let mut motion = shot.canonical.clone();
         motion.rot = motion.rot[from..=to].to_vec();

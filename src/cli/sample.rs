@@ -54,7 +54,8 @@ pub fn run(a: &SampleArgs) -> Result<()> {
         println!("{}", MotionStats::of(&real).row("real test clips"));
     }
     if a.png {
-        let figures: Vec<Figure> = samples.iter().enumerate().map(|(i, s)| Figure::canonical(&format!("sample {i} (seed {})", s.seed), &s.motion)).collect();
+        let figures: Vec<Figure> =
+            samples.iter().enumerate().map(|(i, s)| Figure::canonical(&format!("sample {i} (seed {})", s.seed), &s.motion)).collect();
         let p = a.out.join("samples.png");
         render::strip_png(&figures, 10, &p)?;
         println!("wrote {}", p.display());

@@ -90,10 +90,7 @@ pub fn run(a: &WatchArgs) -> Result<()> {
     }
     daemon.wait()?;
     let jobs = daemon.jobs();
-    let failed: Vec<_> = jobs
-        .iter()
-        .filter(|j| j.input_present && !j.state.succeeded())
-        .collect();
+    let failed: Vec<_> = jobs.iter().filter(|j| j.input_present && !j.state.succeeded()).collect();
     if a.once && !failed.is_empty() {
         for j in &failed {
             match &j.error {
@@ -109,19 +106,16 @@ pub fn run(a: &WatchArgs) -> Result<()> {
 /// First SIGINT / SIGTERM: stop cleanly (running jobs are cancelled); a second one: exit now.
 fn stop_on_signals(control: Control) -> Result<()> {
     use signal_hook::consts::{SIGINT, SIGTERM};
-    let mut signals = signal_hook::iterator::Signals::new([SIGINT, SIGTERM])
-        .context("installing signal handlers")?;
-    std::thread::Builder::new()
-        .name("unblock-watch-signals".into())
-        .spawn(move || {
-            for (i, signal) in signals.forever().enumerate() {
-                if i > 0 {
-                    std::process::exit(128 + signal);
-                }
-                eprintln!("stopping (signal {signal}); a second one exits at once");
-                control.shutdown();
+    let mut signals = signal_hook::iterator::Signals::new([SIGINT, SIGTERM]).context("installing signal handlers")?;
+    std::thread::Builder::new().name("unblock-watch-signals".into()).spawn(move || {
+        for (i, signal) in signals.forever().enumerate() {
+            if i > 0 {
+                std::process::exit(128 + signal);
             }
-        })?;
+            eprintln!("stopping (signal {signal}); a second one exits at once");
+            control.shutdown();
+        }
+    })?;
     Ok(())
 }
 
@@ -172,10 +166,8 @@ pub struct WatchBenchArgs {
 }
 
 pub fn bench(a: &WatchBenchArgs) -> Result<()> {
-    let bvh = std::fs::read_to_string(&a.sample)
-        .with_context(|| format!("reading {}", a.sample.display()))?;
-    let bvh = cut_bvh(&bvh, a.seconds)
-        .with_context(|| format!("cutting {} to {} s", a.sample.display(), a.seconds))?;
+    let bvh = std::fs::read_to_string(&a.sample).with_context(|| format!("reading {}", a.sample.display()))?;
+    let bvh = cut_bvh(&bvh, a.seconds).with_context(|| format!("cutting {} to {} s", a.sample.display(), a.seconds))?;
     let sidecar = std::fs::read(Sidecar::path_for(&a.sample)).ok();
     let scratch = match &a.scratch {
         Some(s) => s.clone(),
@@ -191,11 +183,7 @@ pub fn bench(a: &WatchBenchArgs) -> Result<()> {
 }
 
 fn bench_in(a: &WatchBenchArgs, scratch: &Path, bvh: &str, sidecar: Option<&[u8]>) -> Result<()> {
-    let config = |dir: &Path| WatchConfig {
-        quiet_ms: a.quiet_ms,
-        model: a.model.clone(),
-        ..WatchConfig::new(dir)
-    };
+    let config = |dir: &Path| WatchConfig { quiet_ms: a.quiet_ms, model: a.model.clone(), ..WatchConfig::new(dir) };
 
     // 1. Save -> output: each save changes the content (a trailing blank line more).
     let dir = scratch.join("saves");
@@ -215,19 +203,11 @@ fn bench_in(a: &WatchBenchArgs, scratch: &Path, bvh: &str, sidecar: Option<&[u8]
         let text = format!("{bvh}{}", "\n".repeat(i + 1));
         let t = Instant::now();
         std::fs::write(&shot, text)?;
-        let kind = wait_for(&events, |k| {
-            matches!(k, EventKind::Done { .. } | EventKind::Failed { .. })
-        })?;
+        let kind = wait_for(&events, |k| matches!(k, EventKind::Done { .. } | EventKind::Failed { .. }))?;
         let latency = t.elapsed().as_secs_f64();
         match kind {
-            EventKind::Done {
-                output, duration_s, ..
-            } => {
-                anyhow::ensure!(
-                    output.is_file(),
-                    "{} missing after its done event",
-                    output.display()
-                );
+            EventKind::Done { output, duration_s, .. } => {
+                anyhow::ensure!(output.is_file(), "{} missing after its done event", output.display());
                 latencies.push(latency);
                 detail_s.push(duration_s);
             }
@@ -236,11 +216,7 @@ fn bench_in(a: &WatchBenchArgs, scratch: &Path, bvh: &str, sidecar: Option<&[u8]
         }
         wait_for(&events, |k| matches!(k, EventKind::Idle))?;
     }
-    let frames = bvh
-        .lines()
-        .find_map(|l| l.trim().strip_prefix("Frames:"))
-        .map(|n| n.trim().to_string())
-        .unwrap_or_default();
+    let frames = bvh.lines().find_map(|l| l.trim().strip_prefix("Frames:")).map(|n| n.trim().to_string()).unwrap_or_default();
     println!("## unblock watch-bench\n");
     println!("daemon start (lock, model load, watch): {:.3} s", start_s);
     println!(
@@ -260,12 +236,7 @@ fn bench_in(a: &WatchBenchArgs, scratch: &Path, bvh: &str, sidecar: Option<&[u8]
     std::thread::sleep(Duration::from_secs_f64(a.idle_s));
     let (cpu, wall) = (process_cpu_s()? - cpu0, t.elapsed().as_secs_f64());
     let extra: Vec<Event> = events.try_iter().collect();
-    println!(
-        "idle CPU over {wall:.1} s: {:.0} ms ({:.3} % of one core), {} events",
-        cpu * 1e3,
-        100.0 * cpu / wall,
-        extra.len()
-    );
+    println!("idle CPU over {wall:.1} s: {:.0} ms ({:.3} % of one core), {} events", cpu * 1e3, 100.0 * cpu / wall, extra.len());
     drop(daemon);
 
     // 3. Start-up scan of `files` inputs that are all done already.
@@ -277,24 +248,13 @@ fn bench_in(a: &WatchBenchArgs, scratch: &Path, bvh: &str, sidecar: Option<&[u8]
         std::fs::write(Sidecar::path_for(&first), s)?;
     }
     {
-        let d = Daemon::start(WatchConfig {
-            once: true,
-            ..config(&dir)
-        })?;
+        let d = Daemon::start(WatchConfig { once: true, ..config(&dir) })?;
         let ev = d.events();
-        let kind = wait_for(&ev, |k| {
-            matches!(k, EventKind::Done { .. } | EventKind::Failed { .. })
-        })?;
-        anyhow::ensure!(
-            matches!(kind, EventKind::Done { .. }),
-            "the scan's first file did not detail: {kind:?}"
-        );
+        let kind = wait_for(&ev, |k| matches!(k, EventKind::Done { .. } | EventKind::Failed { .. }))?;
+        anyhow::ensure!(matches!(kind, EventKind::Done { .. }), "the scan's first file did not detail: {kind:?}");
     }
     let out = dir.join(unblock::watch::DEFAULT_OUT_DIR);
-    let (done_bvh, done_report) = (
-        out.join("s000/c0000.bvh"),
-        out.join("s000/c0000.report.json"),
-    );
+    let (done_bvh, done_report) = (out.join("s000/c0000.bvh"), out.join("s000/c0000.report.json"));
     for i in 1..a.files {
         let rel = PathBuf::from(format!("s{:03}/c{i:04}", i / 100));
         let input = dir.join(&rel).with_extension("bvh");
@@ -318,10 +278,7 @@ fn bench_in(a: &WatchBenchArgs, scratch: &Path, bvh: &str, sidecar: Option<&[u8]
     wait_for(&ev, |k| matches!(k, EventKind::Idle))?;
     let idle = t.elapsed().as_secs_f64();
     let jobs = d.jobs();
-    let unchanged = jobs
-        .iter()
-        .filter(|j| j.state == JobState::Unchanged)
-        .count();
+    let unchanged = jobs.iter().filter(|j| j.state == JobState::Unchanged).count();
     let runs: u32 = jobs.iter().map(|j| j.runs).sum();
     d.shutdown()?;
     println!(
@@ -340,9 +297,7 @@ fn wait_for(events: &Receiver<Event>, want: impl Fn(&EventKind) -> bool) -> Resu
     let deadline = Instant::now() + Duration::from_secs(30);
     loop {
         let left = deadline.saturating_duration_since(Instant::now());
-        let e = events
-            .recv_timeout(left)
-            .context("the daemon went quiet or stopped")?;
+        let e = events.recv_timeout(left).context("the daemon went quiet or stopped")?;
         if want(&e.kind) {
             return Ok(e.kind);
         }
@@ -361,45 +316,20 @@ fn median(v: &mut [f64]) -> f64 {
 /// User + system CPU seconds of this process (all threads), from /proc/self/stat (ticks of
 /// 1/100 s, the Linux USER_HZ).
 fn process_cpu_s() -> Result<f64> {
-    let stat = std::fs::read_to_string("/proc/self/stat")
-        .context("reading /proc/self/stat (Linux only)")?;
-    let fields: Vec<&str> = stat
-        .rsplit_once(')')
-        .context("malformed /proc/self/stat")?
-        .1
-        .split_whitespace()
-        .collect();
+    let stat = std::fs::read_to_string("/proc/self/stat").context("reading /proc/self/stat (Linux only)")?;
+    let fields: Vec<&str> = stat.rsplit_once(')').context("malformed /proc/self/stat")?.1.split_whitespace().collect();
     // After the command name: state is field 3, utime 14 and stime 15 (1-based over the whole line).
-    let ticks = |i: usize| -> Result<f64> {
-        Ok(fields
-            .get(i - 3)
-            .context("short /proc/self/stat")?
-            .parse::<f64>()?)
-    };
+    let ticks = |i: usize| -> Result<f64> { Ok(fields.get(i - 3).context("short /proc/self/stat")?.parse::<f64>()?) };
     Ok((ticks(14)? + ticks(15)?) / 100.0)
 }
 
 /// The first `seconds` of a BVH's motion (its header unchanged, `Frames:` rewritten).
 fn cut_bvh(text: &str, seconds: f64) -> Result<String> {
     let lines: Vec<&str> = text.lines().collect();
-    let fi = lines
-        .iter()
-        .position(|l| l.trim_start().starts_with("Frames:"))
-        .context("no Frames: line")?;
-    let ti = lines
-        .iter()
-        .position(|l| l.trim_start().starts_with("Frame Time:"))
-        .context("no Frame Time: line")?;
-    let frame_time: f64 = lines[ti]
-        .trim_start()
-        .trim_start_matches("Frame Time:")
-        .trim()
-        .parse()?;
-    let frames: Vec<&str> = lines[ti + 1..]
-        .iter()
-        .copied()
-        .filter(|l| !l.trim().is_empty())
-        .collect();
+    let fi = lines.iter().position(|l| l.trim_start().starts_with("Frames:")).context("no Frames: line")?;
+    let ti = lines.iter().position(|l| l.trim_start().starts_with("Frame Time:")).context("no Frame Time: line")?;
+    let frame_time: f64 = lines[ti].trim_start().trim_start_matches("Frame Time:").trim().parse()?;
+    let frames: Vec<&str> = lines[ti + 1..].iter().copied().filter(|l| !l.trim().is_empty()).collect();
     let n = ((seconds / frame_time).round() as usize).clamp(2, frames.len());
     let mut out: Vec<String> = lines[..fi].iter().map(|s| s.to_string()).collect();
     out.push(format!("Frames: {n}"));

@@ -8,12 +8,12 @@
 //! the rig's rest pose (or the sidecar lists it). The hip is always posed: a blocking pose always
 //! places the character.
 
+use crate::detail::sidecar::Sidecar;
 use crate::motion::bvh::Bvh;
 use crate::motion::kinematics::{mat_mul, rotation_angle_deg, transpose};
-use crate::motion::pose::{bvh_local_pose};
 use crate::motion::kinematics::{norm, sub, Vec3};
+use crate::motion::pose::bvh_local_pose;
 use crate::motion::retarget::{CanonicalMotion, RigMapping};
-use crate::detail::sidecar::Sidecar;
 use crate::motion::skeleton::{CANONICAL, NUM_JOINTS};
 
 /// Files below this frame rate are key exports: every frame is a key.
@@ -189,7 +189,13 @@ pub fn every_keys(frames: usize, fps: f64, seconds: f64) -> Vec<usize> {
 /// Keys and posed joints of a blocking file: `spec` (the command line's `--keys`) over the
 /// sidecar's keys over the file's own (stepped keys; every frame of a key export; the motion
 /// extremes of a dense file). `motion` is the file on the canonical body.
-pub fn extract(bvh: &Bvh, mapping: &RigMapping, sidecar: Option<&Sidecar>, spec: Option<&KeySpec>, motion: &CanonicalMotion) -> Result<Blocking, String> {
+pub fn extract(
+    bvh: &Bvh,
+    mapping: &RigMapping,
+    sidecar: Option<&Sidecar>,
+    spec: Option<&KeySpec>,
+    motion: &CanonicalMotion,
+) -> Result<Blocking, String> {
     let n = bvh.num_frames();
     let explicit = sidecar.and_then(|s| s.keys.clone());
     let detected = detect_key_frames(bvh);

@@ -87,6 +87,13 @@ impl DetailError {
 
     /// The user can fix this by editing their files (as opposed to a cancelled or failed run).
     pub fn is_input_error(&self) -> bool {
-        matches!(self, DetailError::Bvh(_) | DetailError::Sidecar(_) | DetailError::Input { .. } | DetailError::Options { .. } | DetailError::Refused(_))
+        matches!(
+            self,
+            DetailError::Bvh(_)
+                | DetailError::Sidecar(_)
+                | DetailError::Input { .. }
+                | DetailError::Options { .. }
+                | DetailError::Refused(_)
+        )
     }
 }

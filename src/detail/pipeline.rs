@@ -19,16 +19,16 @@ use serde::{Deserialize, Serialize};
 use crate::detail::blocking::{self, Blocking};
 use crate::detail::error::DetailError;
 use crate::detail::options::DetailOptions;
+use crate::detail::sidecar::Sidecar;
 use crate::detail::sidecar::SidecarError;
+use crate::model::refine::{self, MethodParams, ModelKey, WindowProblem};
 use crate::model::{Prior, Progress};
-use crate::motion::bvh::BvhError;
 use crate::motion::bvh::Bvh;
+use crate::motion::bvh::BvhError;
 use crate::motion::features::MODEL_FPS;
 use crate::motion::features::{self, FEATURE_DIM};
 use crate::motion::metrics;
-use crate::model::refine::{self, MethodParams, ModelKey, WindowProblem};
 use crate::motion::retarget::{BindPose, CanonicalMotion, RigMapping, RigOverrides};
-use crate::detail::sidecar::Sidecar;
 use crate::motion::skeleton::{self, CANONICAL, NUM_JOINTS};
 
 /// Frames two consecutive windows of a long shot share (1 s at the model rate).
@@ -90,7 +90,9 @@ impl Shot {
         if let Some(s) = &sidecar {
             for (user, canon) in &overrides.map {
                 if skeleton::index_of(canon).is_none() {
-                    return Err(s.rig_map_error(user, format!("'{canon}' is not a canonical joint ({})", skeleton::names().join(", "))).into());
+                    return Err(s
+                        .rig_map_error(user, format!("'{canon}' is not a canonical joint ({})", skeleton::names().join(", ")))
+                        .into());
                 }
             }
         }
@@ -100,7 +102,8 @@ impl Shot {
         };
         let mapping = RigMapping::new(&bvh, &bind, &overrides, path)?;
         let canonical = mapping.to_canonical(&bvh);
-        let blocking = blocking::extract(&bvh, &mapping, sidecar.as_ref(), None, &canonical).map_err(|m| anyhow::anyhow!("{}: {m}", path.display()))?;
+        let blocking = blocking::extract(&bvh, &mapping, sidecar.as_ref(), None, &canonical)
+            .map_err(|m| anyhow::anyhow!("{}: {m}", path.display()))?;
         if let (Some(s), None) = (&sidecar, sidecar.as_ref().and_then(|s| s.keys.as_ref())) {
             s.check_detected_keys(&blocking.keys.iter().map(|k| k.frame).collect::<Vec<_>>())?;
         }
@@ -468,7 +471,11 @@ fn placement_warnings(keys: &[KeyReport]) -> Vec<String> {
         for (what, change) in [("hips", k.root_height_change_m), ("lowest foot", k.lowest_point_change_m)] {
             if change.abs() > PLACEMENT_WARNING_M {
                 let dir = if change < 0.0 { "lower" } else { "higher" };
-                out.push(format!("key at frame {}: the {what} sit {:.0} cm {dir} than in the blocking", k.authored_frame, change.abs() * 100.0));
+                out.push(format!(
+                    "key at frame {}: the {what} sit {:.0} cm {dir} than in the blocking",
+                    k.authored_frame,
+                    change.abs() * 100.0
+                ));
             }
         }
     }
@@ -523,12 +530,19 @@ pub fn output_paths(input: &Path, out: Option<&Path>, samples: usize) -> Result<
         for written in [p.clone(), report_path(p)] {
             for (q, what) in &protected {
                 if same_file(&written, q) {
-                    return Err(DetailError::Refused(format!("refusing to write over {what} {} (output {})", q.display(), written.display())));
+                    return Err(DetailError::Refused(format!(
+                        "refusing to write over {what} {} (output {})",
+                        q.display(),
+                        written.display()
+                    )));
                 }
             }
             if let Ok(meta) = std::fs::metadata(&written) {
                 if !meta.is_file() {
-                    return Err(DetailError::Refused(format!("refusing to write {}: it exists and is not a regular file", written.display())));
+                    return Err(DetailError::Refused(format!(
+                        "refusing to write {}: it exists and is not a regular file",
+                        written.display()
+                    )));
                 }
             }
         }

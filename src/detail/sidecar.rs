@@ -102,11 +102,7 @@ pub struct Tolerance {
 
 impl Default for Tolerance {
     fn default() -> Self {
-        Tolerance {
-            posed: DEFAULT_POSED_TOLERANCE,
-            unposed: DEFAULT_UNPOSED_TOLERANCE,
-            joints: BTreeMap::new(),
-        }
+        Tolerance { posed: DEFAULT_POSED_TOLERANCE, unposed: DEFAULT_UNPOSED_TOLERANCE, joints: BTreeMap::new() }
     }
 }
 
@@ -257,29 +253,17 @@ pub enum SidecarError {
     },
     /// TOML syntax error, unknown field, or a value of the wrong type.
     #[error("{}:{line}:{column}: {message}", .path.display())]
-    Toml {
-        path: PathBuf,
-        line: usize,
-        column: usize,
-        message: String,
-    },
+    Toml { path: PathBuf, line: usize, column: usize, message: String },
     /// Well-formed TOML whose values are not acceptable.
     #[error("{}:{line}:{column}: {kind}", .path.display())]
-    Invalid {
-        path: PathBuf,
-        line: usize,
-        column: usize,
-        kind: InvalidKind,
-    },
+    Invalid { path: PathBuf, line: usize, column: usize, kind: InvalidKind },
 }
 
 impl SidecarError {
     /// The sidecar file the error is about.
     pub fn path(&self) -> &Path {
         match self {
-            SidecarError::Io { path, .. }
-            | SidecarError::Toml { path, .. }
-            | SidecarError::Invalid { path, .. } => path,
+            SidecarError::Io { path, .. } | SidecarError::Toml { path, .. } | SidecarError::Invalid { path, .. } => path,
         }
     }
 
@@ -317,19 +301,11 @@ pub enum InvalidKind {
         valid_count: usize,
     },
     /// A tolerance outside `[0, 1]` or NaN.
-    ToleranceRange {
-        field: String,
-        value: f64,
-        key_frame: Option<usize>,
-    },
+    ToleranceRange { field: String, value: f64, key_frame: Option<usize> },
     /// A frame that is negative (`frame` holds the value as written).
     NegativeFrame { field: String, frame: i64 },
     /// A frame at or past the end of the BVH.
-    FramePastEnd {
-        field: String,
-        frame: usize,
-        num_frames: usize,
-    },
+    FramePastEnd { field: String, frame: usize, num_frames: usize },
     /// `keys` names a frame twice.
     DuplicateKey { frame: usize, first_line: usize },
     /// `keys = []`.
@@ -349,11 +325,7 @@ pub enum InvalidKind {
     /// A negative `seed`.
     NegativeSeed { value: i64 },
     /// A number that must be finite (and maybe non-negative) is not.
-    BadNumber {
-        field: String,
-        value: f64,
-        requirement: &'static str,
-    },
+    BadNumber { field: String, value: f64, requirement: &'static str },
     /// `[rig].up` is not "y" or "z".
     BadUp { found: String },
     /// `[rig].position` is not "translation" or "offset".
@@ -361,11 +333,7 @@ pub enum InvalidKind {
     /// `[rig].unit` is not a known unit name or a positive number.
     BadUnit { found: String },
     /// Two `[rig].map` entries map onto the same canonical name.
-    DuplicateRigTarget {
-        canonical: String,
-        first_user: String,
-        first_line: usize,
-    },
+    DuplicateRigTarget { canonical: String, first_user: String, first_line: usize },
     /// A problem with a `[rig].map` entry found by the caller (e.g. unknown canonical name).
     RigMap { user: String, message: String },
 }
@@ -374,11 +342,8 @@ impl InvalidKind {
     /// The key frame this problem belongs to, if any.
     pub fn key_frame(&self) -> Option<usize> {
         match self {
-            InvalidKind::UnknownJoint { key_frame, .. }
-            | InvalidKind::ToleranceRange { key_frame, .. } => *key_frame,
-            InvalidKind::FramePastEnd { field, frame, .. } if field != "[rig].bind_frame" => {
-                Some(*frame)
-            }
+            InvalidKind::UnknownJoint { key_frame, .. } | InvalidKind::ToleranceRange { key_frame, .. } => *key_frame,
+            InvalidKind::FramePastEnd { field, frame, .. } if field != "[rig].bind_frame" => Some(*frame),
             InvalidKind::DuplicateKey { frame, .. }
             | InvalidKind::DuplicateKeyOverride { frame, .. }
             | InvalidKind::KeyOverrideNotInKeys { frame }
@@ -574,19 +539,11 @@ impl Ctx<'_> {
 
     fn err(&self, span: &Range<usize>, kind: InvalidKind) -> SidecarError {
         let p = self.pos(span);
-        SidecarError::Invalid {
-            path: self.origin.to_path_buf(),
-            line: p.line,
-            column: p.column,
-            kind,
-        }
+        SidecarError::Invalid { path: self.origin.to_path_buf(), line: p.line, column: p.column, kind }
     }
 
     fn toml_err(&self, e: toml::de::Error) -> SidecarError {
-        let p = e
-            .span()
-            .map(|s| offset_to_pos(self.text, s.start))
-            .unwrap_or(Pos { line: 1, column: 1 });
+        let p = e.span().map(|s| offset_to_pos(self.text, s.start)).unwrap_or(Pos { line: 1, column: 1 });
         let message = e
             .message()
             .trim_end()
@@ -602,11 +559,7 @@ impl Ctx<'_> {
         }
     }
 
-    fn joint(
-        &self,
-        name: &Spanned<String>,
-        key_frame: Option<usize>,
-    ) -> Result<String, SidecarError> {
+    fn joint(&self, name: &Spanned<String>, key_frame: Option<usize>) -> Result<String, SidecarError> {
         let n = name.get_ref();
         if self.joint_names.iter().any(|j| j == n) {
             return Ok(n.clone());
@@ -615,43 +568,20 @@ impl Ctx<'_> {
         let valid: Vec<String> = self.joint_names.iter().take(8).cloned().collect();
         Err(self.err(
             &name.span(),
-            InvalidKind::UnknownJoint {
-                joint: n.clone(),
-                key_frame,
-                suggestion,
-                valid,
-                valid_count: self.joint_names.len(),
-            },
+            InvalidKind::UnknownJoint { joint: n.clone(), key_frame, suggestion, valid, valid_count: self.joint_names.len() },
         ))
     }
 
-    fn tol(
-        &self,
-        v: &Spanned<f64>,
-        field: String,
-        key_frame: Option<usize>,
-    ) -> Result<f32, SidecarError> {
+    fn tol(&self, v: &Spanned<f64>, field: String, key_frame: Option<usize>) -> Result<f32, SidecarError> {
         let x = *v.get_ref();
         if (0.0..=1.0).contains(&x) {
             Ok(x as f32)
         } else {
-            Err(self.err(
-                &v.span(),
-                InvalidKind::ToleranceRange {
-                    field,
-                    value: x,
-                    key_frame,
-                },
-            ))
+            Err(self.err(&v.span(), InvalidKind::ToleranceRange { field, value: x, key_frame }))
         }
     }
 
-    fn joint_map(
-        &self,
-        raw: Option<RawJointMap>,
-        table: &str,
-        key_frame: Option<usize>,
-    ) -> Result<BTreeMap<String, f32>, SidecarError> {
+    fn joint_map(&self, raw: Option<RawJointMap>, table: &str, key_frame: Option<usize>) -> Result<BTreeMap<String, f32>, SidecarError> {
         let mut out = BTreeMap::new();
         let mut entries: Vec<_> = raw.unwrap_or_default().into_iter().collect();
         entries.sort_by_key(|(k, _)| k.span().start);
@@ -666,24 +596,11 @@ impl Ctx<'_> {
     fn frame(&self, v: &Spanned<i64>, field: &str) -> Result<usize, SidecarError> {
         let f = *v.get_ref();
         if f < 0 {
-            return Err(self.err(
-                &v.span(),
-                InvalidKind::NegativeFrame {
-                    field: field.into(),
-                    frame: f,
-                },
-            ));
+            return Err(self.err(&v.span(), InvalidKind::NegativeFrame { field: field.into(), frame: f }));
         }
         let f = f as usize;
         if f >= self.num_frames {
-            return Err(self.err(
-                &v.span(),
-                InvalidKind::FramePastEnd {
-                    field: field.into(),
-                    frame: f,
-                    num_frames: self.num_frames,
-                },
-            ));
+            return Err(self.err(&v.span(), InvalidKind::FramePastEnd { field: field.into(), frame: f, num_frames: self.num_frames }));
         }
         Ok(f)
     }
@@ -691,13 +608,7 @@ impl Ctx<'_> {
     fn positive(&self, v: &Spanned<i64>, field: &str) -> Result<usize, SidecarError> {
         let x = *v.get_ref();
         if x < 1 {
-            Err(self.err(
-                &v.span(),
-                InvalidKind::NotPositive {
-                    field: field.into(),
-                    value: x,
-                },
-            ))
+            Err(self.err(&v.span(), InvalidKind::NotPositive { field: field.into(), value: x }))
         } else {
             Ok(x as usize)
         }
@@ -723,12 +634,7 @@ fn suggest(name: &str, valid: &[String]) -> Option<String> {
     if let Some(v) = valid.iter().find(|v| norm(v) == n) {
         return Some(v.clone());
     }
-    valid
-        .iter()
-        .map(|v| (levenshtein(&n, &norm(v)), v))
-        .filter(|(d, _)| *d <= 2)
-        .min_by_key(|(d, _)| *d)
-        .map(|(_, v)| v.clone())
+    valid.iter().map(|v| (levenshtein(&n, &norm(v)), v)).filter(|(d, _)| *d <= 2).min_by_key(|(d, _)| *d).map(|(_, v)| v.clone())
 }
 
 fn levenshtein(a: &str, b: &str) -> usize {
@@ -757,26 +663,14 @@ impl Sidecar {
     /// `[tolerance.joints]`, `[[key]].joints`, `[[key]].posed` and `[rig].map` keys);
     /// `num_frames`: frames in the BVH (frames past the end are errors). Canonical names
     /// for `[rig].map` values are checked by the caller later (see [`Sidecar::rig_map_error`]).
-    pub fn load(
-        path: &Path,
-        joint_names: &[String],
-        num_frames: usize,
-    ) -> Result<Sidecar, SidecarError> {
-        let bytes = std::fs::read(path).map_err(|source| SidecarError::Io {
-            path: path.to_path_buf(),
-            source,
-        })?;
+    pub fn load(path: &Path, joint_names: &[String], num_frames: usize) -> Result<Sidecar, SidecarError> {
+        let bytes = std::fs::read(path).map_err(|source| SidecarError::Io { path: path.to_path_buf(), source })?;
         Self::parse_bytes(&bytes, path, joint_names, num_frames)
     }
 
     /// Parses the bytes of a sidecar: UTF-8, with or without a byte-order mark. UTF-16 (what
     /// Notepad saves as "Unicode") and other encodings are refused with a hint.
-    pub fn parse_bytes(
-        bytes: &[u8],
-        origin: &Path,
-        joint_names: &[String],
-        num_frames: usize,
-    ) -> Result<Sidecar, SidecarError> {
+    pub fn parse_bytes(bytes: &[u8], origin: &Path, joint_names: &[String], num_frames: usize) -> Result<Sidecar, SidecarError> {
         let not_text = |message: String| SidecarError::Toml { path: origin.to_path_buf(), line: 1, column: 1, message };
         if bytes.starts_with(&[0xFF, 0xFE]) || bytes.starts_with(&[0xFE, 0xFF]) {
             return Err(not_text("the file is UTF-16 text (Notepad's \"Unicode\"); save it as UTF-8".into()));
@@ -795,39 +689,21 @@ impl Sidecar {
     }
 
     /// Parses sidecar `text`; `origin` is the file name used in error messages.
-    pub fn parse(
-        text: &str,
-        origin: &Path,
-        joint_names: &[String],
-        num_frames: usize,
-    ) -> Result<Sidecar, SidecarError> {
-        let cx = Ctx {
-            text,
-            origin,
-            joint_names,
-            num_frames,
-        };
+    pub fn parse(text: &str, origin: &Path, joint_names: &[String], num_frames: usize) -> Result<Sidecar, SidecarError> {
+        let cx = Ctx { text, origin, joint_names, num_frames };
 
         // Pass 1: syntax and schema version, before unknown fields (which a newer
         // schema would have) can give a less helpful error.
         let head: RawSchemaOnly = toml::from_str(text).map_err(|e| cx.toml_err(e))?;
         if let Some(s) = &head.schema {
             if s.get_ref().as_integer() != Some(SCHEMA_VERSION as i64) {
-                return Err(cx.err(
-                    &s.span(),
-                    InvalidKind::Schema {
-                        found: value_text(s.get_ref()),
-                    },
-                ));
+                return Err(cx.err(&s.span(), InvalidKind::Schema { found: value_text(s.get_ref()) }));
             }
         }
 
         // Pass 2: the full schema.
         let raw: RawSidecar = toml::from_str(text).map_err(|e| cx.toml_err(e))?;
-        let mut out = Sidecar {
-            origin: origin.to_path_buf(),
-            ..Sidecar::default()
-        };
+        let mut out = Sidecar { origin: origin.to_path_buf(), ..Sidecar::default() };
 
         // keys
         let mut key_lines: BTreeMap<usize, usize> = BTreeMap::new();
@@ -839,13 +715,7 @@ impl Sidecar {
                 let f = cx.frame(k, "keys")?;
                 let line = cx.pos(&k.span()).line;
                 if let Some(first_line) = key_lines.get(&f) {
-                    return Err(cx.err(
-                        &k.span(),
-                        InvalidKind::DuplicateKey {
-                            frame: f,
-                            first_line: *first_line,
-                        },
-                    ));
+                    return Err(cx.err(&k.span(), InvalidKind::DuplicateKey { frame: f, first_line: *first_line }));
                 }
                 key_lines.insert(f, line);
             }
@@ -854,14 +724,8 @@ impl Sidecar {
 
         // method, seed
         if let Some(m) = &raw.method {
-            out.method = Method::from_str(m.get_ref()).map_err(|_| {
-                cx.err(
-                    &m.span(),
-                    InvalidKind::UnknownMethod {
-                        found: m.get_ref().clone(),
-                    },
-                )
-            })?;
+            out.method =
+                Method::from_str(m.get_ref()).map_err(|_| cx.err(&m.span(), InvalidKind::UnknownMethod { found: m.get_ref().clone() }))?;
         }
         if let Some(s) = &raw.seed {
             let v = *s.get_ref();
@@ -885,14 +749,8 @@ impl Sidecar {
         // [sampler]
         if let Some(s) = raw.sampler {
             if let Some(k) = &s.kind {
-                out.sampler.kind = SamplerKind::from_str(k.get_ref()).map_err(|_| {
-                    cx.err(
-                        &k.span(),
-                        InvalidKind::UnknownSamplerKind {
-                            found: k.get_ref().clone(),
-                        },
-                    )
-                })?;
+                out.sampler.kind = SamplerKind::from_str(k.get_ref())
+                    .map_err(|_| cx.err(&k.span(), InvalidKind::UnknownSamplerKind { found: k.get_ref().clone() }))?;
             }
             out.sampler.steps = match &s.steps {
                 Some(v) => cx.positive(v, "[sampler].steps")?,
@@ -907,11 +765,7 @@ impl Sidecar {
                 if !x.is_finite() {
                     return Err(cx.err(
                         &g.span(),
-                        InvalidKind::BadNumber {
-                            field: "[sampler].guidance_weight".into(),
-                            value: x,
-                            requirement: "a finite number",
-                        },
+                        InvalidKind::BadNumber { field: "[sampler].guidance_weight".into(), value: x, requirement: "a finite number" },
                     ));
                 }
                 out.sampler.guidance_weight = x as f32;
@@ -938,13 +792,7 @@ impl Sidecar {
             let frame = cx.frame(&k.frame, "[[key]].frame")?;
             let pos = cx.pos(&k.frame.span());
             if let Some(first) = out.locations.key_overrides.get(&frame) {
-                return Err(cx.err(
-                    &k.frame.span(),
-                    InvalidKind::DuplicateKeyOverride {
-                        frame,
-                        first_line: first.line,
-                    },
-                ));
+                return Err(cx.err(&k.frame.span(), InvalidKind::DuplicateKeyOverride { frame, first_line: first.line }));
             }
             if out.keys.is_some() && !key_lines.contains_key(&frame) {
                 return Err(cx.err(&k.frame.span(), InvalidKind::KeyOverrideNotInKeys { frame }));
@@ -962,15 +810,7 @@ impl Sidecar {
             }
             let joints = cx.joint_map(k.joints, "[key.joints]", Some(frame))?;
             out.locations.key_overrides.insert(frame, pos);
-            overrides.insert(
-                frame,
-                KeyOverride {
-                    frame,
-                    tolerance,
-                    posed,
-                    joints,
-                },
-            );
+            overrides.insert(frame, KeyOverride { frame, tolerance, posed, joints });
         }
         out.key_overrides = overrides.into_values().collect();
 
@@ -986,11 +826,7 @@ impl Sidecar {
                 if let Some((first_user, first_line)) = targets.get(&c) {
                     return Err(cx.err(
                         &canonical.span(),
-                        InvalidKind::DuplicateRigTarget {
-                            canonical: c,
-                            first_user: first_user.clone(),
-                            first_line: *first_line,
-                        },
+                        InvalidKind::DuplicateRigTarget { canonical: c, first_user: first_user.clone(), first_line: *first_line },
                     ));
                 }
                 targets.insert(c.clone(), (u.clone(), pos.line));
@@ -1001,25 +837,11 @@ impl Sidecar {
                 out.rig.up = Some(match up.get_ref().as_str() {
                     "y" | "Y" => UpAxis::Y,
                     "z" | "Z" => UpAxis::Z,
-                    other => {
-                        return Err(cx.err(
-                            &up.span(),
-                            InvalidKind::BadUp {
-                                found: format!("{other:?}"),
-                            },
-                        ))
-                    }
+                    other => return Err(cx.err(&up.span(), InvalidKind::BadUp { found: format!("{other:?}") })),
                 });
             }
             if let Some(unit) = &r.unit {
-                let bad = || {
-                    cx.err(
-                        &unit.span(),
-                        InvalidKind::BadUnit {
-                            found: value_text(unit.get_ref()),
-                        },
-                    )
-                };
+                let bad = || cx.err(&unit.span(), InvalidKind::BadUnit { found: value_text(unit.get_ref()) });
                 out.rig.unit = Some(match unit.get_ref() {
                     toml::Value::String(s) => match s.as_str() {
                         "mm" => Unit::Millimetres,
@@ -1055,11 +877,7 @@ impl Sidecar {
     }
 
     /// Loads the sidecar beside `bvh` if it exists, else `Ok(None)`.
-    pub fn load_beside(
-        bvh: &Path,
-        joint_names: &[String],
-        num_frames: usize,
-    ) -> Result<Option<Sidecar>, SidecarError> {
+    pub fn load_beside(bvh: &Path, joint_names: &[String], num_frames: usize) -> Result<Option<Sidecar>, SidecarError> {
         let path = Self::path_for(bvh);
         match std::fs::read(&path) {
             Ok(bytes) => Self::parse_bytes(&bytes, &path, joint_names, num_frames).map(Some),
@@ -1070,10 +888,7 @@ impl Sidecar {
 
     /// The `[[key]]` overrides for `key_frame`, if any.
     pub fn key_override(&self, key_frame: usize) -> Option<&KeyOverride> {
-        self.key_overrides
-            .binary_search_by_key(&key_frame, |k| k.frame)
-            .ok()
-            .map(|i| &self.key_overrides[i])
+        self.key_overrides.binary_search_by_key(&key_frame, |k| k.frame).ok().map(|i| &self.key_overrides[i])
     }
 
     /// Tolerance C for (key frame, joint name), given whether the joint is posed in that key.
@@ -1099,9 +914,7 @@ impl Sidecar {
 
     /// Extra posed joints listed for a key frame (empty if none).
     pub fn extra_posed(&self, key_frame: usize) -> &[String] {
-        self.key_override(key_frame)
-            .map(|k| k.posed.as_slice())
-            .unwrap_or(&[])
+        self.key_override(key_frame).map(|k| k.posed.as_slice()).unwrap_or(&[])
     }
 
     /// Checks that every `[[key]]` frame is one of `detected` (the key frames found in the
@@ -1109,20 +922,12 @@ impl Sidecar {
     pub fn check_detected_keys(&self, detected: &[usize]) -> Result<(), SidecarError> {
         for k in &self.key_overrides {
             if !detected.contains(&k.frame) {
-                let pos = self
-                    .locations
-                    .key_overrides
-                    .get(&k.frame)
-                    .copied()
-                    .unwrap_or_default();
+                let pos = self.locations.key_overrides.get(&k.frame).copied().unwrap_or_default();
                 return Err(SidecarError::Invalid {
                     path: self.origin.clone(),
                     line: pos.line,
                     column: pos.column,
-                    kind: InvalidKind::KeyOverrideNotDetected {
-                        frame: k.frame,
-                        detected: detected.to_vec(),
-                    },
+                    kind: InvalidKind::KeyOverrideNotDetected { frame: k.frame, detected: detected.to_vec() },
                 });
             }
         }
@@ -1133,20 +938,12 @@ impl Sidecar {
     /// name is unknown), pointing at that entry's line in the sidecar (line 0 if the
     /// entry did not come from the file).
     pub fn rig_map_error(&self, user_joint: &str, message: impl Into<String>) -> SidecarError {
-        let pos = self
-            .locations
-            .rig_map
-            .get(user_joint)
-            .copied()
-            .unwrap_or_default();
+        let pos = self.locations.rig_map.get(user_joint).copied().unwrap_or_default();
         SidecarError::Invalid {
             path: self.origin.clone(),
             line: pos.line,
             column: pos.column,
-            kind: InvalidKind::RigMap {
-                user: user_joint.to_string(),
-                message: message.into(),
-            },
+            kind: InvalidKind::RigMap { user: user_joint.to_string(), message: message.into() },
         }
     }
 }

@@ -15,11 +15,7 @@ use crate::motion::bvh::{Bvh, BvhError};
 pub enum SidecarEditError {
     /// The text is not TOML (1-based line and column).
     #[error("{line}:{column}: {message}")]
-    Syntax {
-        line: usize,
-        column: usize,
-        message: String,
-    },
+    Syntax { line: usize, column: usize, message: String },
     /// `key` is something other than `[[key]]` tables (or an array of inline tables).
     #[error("`key` must be [[key]] tables, found {found}")]
     Shape { found: String },
@@ -28,10 +24,7 @@ pub enum SidecarEditError {
     Tolerance { frame: usize, value: f32 },
     /// The sidecar exists but cannot be read.
     #[error("{}: cannot read sidecar: {source}", path.display())]
-    Io {
-        path: PathBuf,
-        source: std::io::Error,
-    },
+    Io { path: PathBuf, source: std::io::Error },
     /// The BVH the sidecar is checked against cannot be read.
     #[error(transparent)]
     Bvh(#[from] BvhError),
@@ -39,30 +32,18 @@ pub enum SidecarEditError {
     #[error(transparent)]
     Invalid(#[from] SidecarError),
     #[error("{}: {source:#}", path.display())]
-    Write {
-        path: PathBuf,
-        source: anyhow::Error,
-    },
+    Write { path: PathBuf, source: anyhow::Error },
 }
 
 /// `text` with the `[[key]]` entry of `frame` given `tolerance = C` (C in [0, 1]): the entry's
 /// value is replaced in place (its comment kept), or the entry gets the line, or a new
 /// `[[key]] frame = F, tolerance = C` entry is added after the last one. Everything else in
 /// the text is left byte for byte.
-pub fn set_key_tolerance(
-    text: &str,
-    frame: usize,
-    tolerance: f32,
-) -> Result<String, SidecarEditError> {
+pub fn set_key_tolerance(text: &str, frame: usize, tolerance: f32) -> Result<String, SidecarEditError> {
     if !(tolerance.is_finite() && (0.0..=1.0).contains(&tolerance)) {
-        return Err(SidecarEditError::Tolerance {
-            frame,
-            value: tolerance,
-        });
+        return Err(SidecarEditError::Tolerance { frame, value: tolerance });
     }
-    let mut doc: DocumentMut = text
-        .parse()
-        .map_err(|e: toml_edit::TomlError| syntax_error(text, &e))?;
+    let mut doc: DocumentMut = text.parse().map_err(|e: toml_edit::TomlError| syntax_error(text, &e))?;
     // The shortest decimal of the f32 (0.95, not 0.949999988079071).
     let c: f64 = tolerance.to_string().parse().unwrap_or(tolerance as f64);
     let frame_i = frame as i64;
@@ -73,9 +54,7 @@ pub fn set_key_tolerance(
             doc.insert("key", Item::ArrayOfTables(keys));
         }
         Some(Item::ArrayOfTables(keys)) => {
-            let found = keys
-                .iter()
-                .position(|t| t.get("frame").and_then(Item::as_integer) == Some(frame_i));
+            let found = keys.iter().position(|t| t.get("frame").and_then(Item::as_integer) == Some(frame_i));
             match found {
                 Some(i) => {
                     let t = keys.get_mut(i).expect("position is in range");
@@ -109,11 +88,7 @@ pub fn set_key_tolerance(
                 }
             }
         }
-        Some(other) => {
-            return Err(SidecarEditError::Shape {
-                found: other.type_name().to_string(),
-            })
-        }
+        Some(other) => return Err(SidecarEditError::Shape { found: other.type_name().to_string() }),
     }
     Ok(doc.to_string())
 }
@@ -122,10 +97,7 @@ pub fn set_key_tolerance(
 /// none), checks the result with [`Sidecar::parse`] against the BVH's joints and frames, and
 /// writes it atomically. Returns the sidecar's path. A sidecar that was invalid before the edit
 /// is refused with its own error, so the user fixes it in their editor first.
-pub fn save_key_tolerances(
-    bvh: &Path,
-    edits: &[(usize, f32)],
-) -> Result<PathBuf, SidecarEditError> {
+pub fn save_key_tolerances(bvh: &Path, edits: &[(usize, f32)]) -> Result<PathBuf, SidecarEditError> {
     let path = Sidecar::path_for(bvh);
     let clip = Bvh::load(bvh)?;
     let (names, frames) = (clip.joint_names(), clip.num_frames());
@@ -140,10 +112,7 @@ pub fn save_key_tolerances(
         text = set_key_tolerance(&text, frame, c)?;
     }
     Sidecar::parse(&text, &path, &names, frames)?;
-    crate::atomic::write(&path, text.as_bytes()).map_err(|source| SidecarEditError::Write {
-        path: path.clone(),
-        source,
-    })?;
+    crate::atomic::write(&path, text.as_bytes()).map_err(|source| SidecarEditError::Write { path: path.clone(), source })?;
     Ok(path)
 }
 
@@ -167,9 +136,5 @@ fn syntax_error(text: &str, e: &toml_edit::TomlError) -> SidecarEditError {
     let line = before.matches('\n').count() + 1;
     let column = before.rsplit('\n').next().map_or(0, |l| l.chars().count()) + 1;
     let message = e.message().to_string();
-    SidecarEditError::Syntax {
-        line,
-        column,
-        message,
-    }
+    SidecarEditError::Syntax { line, column, message }
 }

@@ -29,12 +29,12 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
-use crate::motion::features::{MODEL_FPS, WINDOW};
 use crate::model::Progress;
-use crate::train::dataset::MocapDataset;
 use crate::motion::features::{self, Normalizer, FEATURE_DIM};
+use crate::motion::features::{MODEL_FPS, WINDOW};
 use crate::motion::retarget::CanonicalMotion;
 use crate::motion::skeleton::index_of;
+use crate::train::dataset::MocapDataset;
 
 /// Foot channels per frame: for left ankle, left toe, right ankle, right toe: world velocity
 /// (x, y, z, m/s) and height above the window's lowest foot point (m).
@@ -542,7 +542,12 @@ pub fn train_encoder_with(ds: &MocapDataset, out_dir: &Path, opts: &EncoderTrain
 }
 
 /// As [`train_encoder_with`], reporting steps and the loss to `progress`.
-pub fn train_encoder_with_progress(ds: &MocapDataset, out_dir: &Path, opts: &EncoderTrainOptions, progress: &mut dyn Progress) -> Result<EncoderSummary> {
+pub fn train_encoder_with_progress(
+    ds: &MocapDataset,
+    out_dir: &Path,
+    opts: &EncoderTrainOptions,
+    progress: &mut dyn Progress,
+) -> Result<EncoderSummary> {
     let (enc, summary) = fit_encoder_with_progress(ds, opts, progress)?;
     enc.save(out_dir)?;
     Ok(summary)
@@ -553,7 +558,11 @@ pub fn fit_encoder(ds: &MocapDataset, opts: &EncoderTrainOptions) -> Result<(Mot
     fit_encoder_with_progress(ds, opts, &mut crate::model::progress::Silent)
 }
 
-fn fit_encoder_with_progress(ds: &MocapDataset, opts: &EncoderTrainOptions, progress: &mut dyn Progress) -> Result<(MotionEncoder, EncoderSummary)> {
+fn fit_encoder_with_progress(
+    ds: &MocapDataset,
+    opts: &EncoderTrainOptions,
+    progress: &mut dyn Progress,
+) -> Result<(MotionEncoder, EncoderSummary)> {
     let cfg = &opts.config;
     cfg.validate()?;
     if cfg.feature_dim != FEATURE_DIM || cfg.window != WINDOW {

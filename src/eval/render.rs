@@ -75,7 +75,11 @@ pub fn strip_png(rows: &[Figure], columns: usize, path: &Path) -> Result<()> {
                     let _ = root.draw(&PathElement::new(vec![to_px(pose[*p]), to_px(pose[j])], colour.stroke_width(2)));
                 }
             }
-            let _ = root.draw(&Text::new(format!("{f}"), (col as i32 * CELL as i32 + 4, top as i32 + LABEL_H as i32), ("sans-serif", 11).into_font().color(&RGBColor(120, 120, 120))));
+            let _ = root.draw(&Text::new(
+                format!("{f}"),
+                (col as i32 * CELL as i32 + 4, top as i32 + LABEL_H as i32),
+                ("sans-serif", 11).into_font().color(&RGBColor(120, 120, 120)),
+            ));
         }
     }
     root.present().map_err(|e| anyhow!("writing {}: {e}", path.display()))?;

@@ -6,9 +6,9 @@
 use anyhow::Result;
 use candle_core::{Device, Tensor, Var};
 
-use crate::motion::features::{Normalizer, FEATURE_DIM};
-use crate::model::Denoiser;
 use crate::model::window::{carry_weight, joint_dims, mask_tensor, tolerance_row, MethodParams, WindowProblem};
+use crate::model::Denoiser;
+use crate::motion::features::{Normalizer, FEATURE_DIM};
 use crate::motion::skeleton::NUM_JOINTS;
 
 /// Per-frame, per-feature masks and targets derived from a window's keys (normalised space).

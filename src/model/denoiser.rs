@@ -119,17 +119,10 @@ impl ModelConfig {
             bail!("model config has a zero size: {self:?}");
         }
         if self.heads == 0 || self.d_model % self.heads != 0 {
-            bail!(
-                "d_model {} must be a multiple of heads {}",
-                self.d_model,
-                self.heads
-            );
+            bail!("d_model {} must be a multiple of heads {}", self.d_model, self.heads);
         }
         if self.d_model % 2 != 0 {
-            bail!(
-                "d_model {} must be even (sinusoidal time embedding)",
-                self.d_model
-            );
+            bail!("d_model {} must be even (sinusoidal time embedding)", self.d_model);
         }
         Ok(())
     }
@@ -206,11 +199,7 @@ impl EncoderLayer {
         let dh = d / self.heads;
         let h = self.norm1.forward(x)?;
         // [B,F,3d] -> [3,B,H,F,dh]
-        let qkv = self
-            .qkv
-            .forward(&h)?
-            .reshape((b, f, 3, self.heads, dh))?
-            .permute((2, 0, 3, 1, 4))?;
+        let qkv = self.qkv.forward(&h)?.reshape((b, f, 3, self.heads, dh))?.permute((2, 0, 3, 1, 4))?;
         let q = qkv.get(0)?.contiguous()?;
         let k = qkv.get(1)?.contiguous()?;
         let v = qkv.get(2)?.contiguous()?;
@@ -220,16 +209,10 @@ impl EncoderLayer {
             scores = scores.broadcast_add(bias)?;
         }
         let attn = candle_nn::ops::softmax(&scores, D::Minus1)?;
-        let ctx = attn
-            .matmul(&v)?
-            .transpose(1, 2)?
-            .contiguous()?
-            .reshape((b, f, d))?;
+        let ctx = attn.matmul(&v)?.transpose(1, 2)?.contiguous()?.reshape((b, f, d))?;
         let x = (x + self.out.forward(&ctx)?)?;
         let h = self.norm2.forward(&x)?;
-        let h = self
-            .ff2
-            .forward(&self.activation.apply(&self.ff1.forward(&h)?)?)?;
+        let h = self.ff2.forward(&self.activation.apply(&self.ff1.forward(&h)?)?)?;
         x + h
     }
 }
@@ -242,18 +225,9 @@ struct ParamRecorder<'a> {
 }
 
 impl ParamRecorder<'_> {
-    fn get<S: Into<candle_core::Shape>>(
-        &mut self,
-        name: &str,
-        shape: S,
-        init: Init,
-    ) -> candle_core::Result<Tensor> {
+    fn get<S: Into<candle_core::Shape>>(&mut self, name: &str, shape: S, init: Init) -> candle_core::Result<Tensor> {
         let t = self.vb.get_with_hints(shape, name, init)?;
-        let full = if self.vb.prefix().is_empty() {
-            name.to_string()
-        } else {
-            format!("{}.{name}", self.vb.prefix())
-        };
+        let full = if self.vb.prefix().is_empty() { name.to_string() } else { format!("{}.{name}", self.vb.prefix()) };
         self.params.push((full, t.clone()));
         Ok(t)
     }
@@ -262,14 +236,7 @@ impl ParamRecorder<'_> {
     /// (see [`Denoiser::fresh`]), biases start at zero.
     fn linear(&mut self, name: &str, inp: usize, out: usize) -> candle_core::Result<Linear> {
         let bound = 1.0 / (inp as f64).sqrt();
-        let w = self.get(
-            &format!("{name}.weight"),
-            (out, inp),
-            Init::Uniform {
-                lo: -bound,
-                up: bound,
-            },
-        )?;
+        let w = self.get(&format!("{name}.weight"), (out, inp), Init::Uniform { lo: -bound, up: bound })?;
         let b = self.get(&format!("{name}.bias"), out, Init::Const(0.0))?;
         Ok(Linear::new(w, Some(b)))
     }
@@ -300,27 +267,16 @@ impl Denoiser {
     /// Builds the network from `vb` (a `VarMap` for training, safetensors for inference).
     pub fn new(vb: VarBuilder, cfg: &ModelConfig) -> anyhow::Result<Self> {
         cfg.validate()?;
-        let mut rec = ParamRecorder {
-            vb,
-            params: Vec::new(),
-        };
+        let mut rec = ParamRecorder { vb, params: Vec::new() };
         let (d, fd, f) = (cfg.d_model, cfg.feature_dim, cfg.window_len);
-        let null_cond = rec.get(
-            "null_cond",
-            (f, fd),
-            Init::Randn {
-                mean: 0.0,
-                stdev: 0.02,
-            },
-        )?;
+        let null_cond = rec.get("null_cond", (f, fd), Init::Randn { mean: 0.0, stdev: 0.02 })?;
         let input = rec.linear("input", 2 * fd, d)?;
         // Starts as the sinusoid table in `fresh` (VarBuilder hints cannot express it).
         let pos = rec.get("pos", (f, d), Init::Const(0.0))?;
         let time1 = rec.linear("time1", d, d)?;
         let time2 = rec.linear("time2", d, d)?;
-        let layers = (0..cfg.layers)
-            .map(|i| EncoderLayer::new(&mut rec, &format!("layers.{i}"), cfg))
-            .collect::<candle_core::Result<Vec<_>>>()?;
+        let layers =
+            (0..cfg.layers).map(|i| EncoderLayer::new(&mut rec, &format!("layers.{i}"), cfg)).collect::<candle_core::Result<Vec<_>>>()?;
         let final_norm = Norm::new(&mut rec, "final_norm", d)?;
         let output = rec.linear("output", d, fd)?;
         Ok(Denoiser {
@@ -373,12 +329,7 @@ impl Denoiser {
             } else if name == "pos" {
                 Some(sinusoid_table(dims[0], dims[1]))
             } else if name == "null_cond" {
-                Some(
-                    crate::model::diffusion::randn_vec(&mut rng, n)
-                        .iter()
-                        .map(|v| v * 0.02)
-                        .collect(),
-                )
+                Some(crate::model::diffusion::randn_vec(&mut rng, n).iter().map(|v| v * 0.02).collect())
             } else {
                 None // constants (norm gain/shift, biases) are already fixed
             };
@@ -413,13 +364,7 @@ impl Denoiser {
     /// * `x_t`: [B,F,D] noised motion, `t`: [B] timesteps (u32 or f32, 0..T-1),
     /// * `cond`: [B,F,D] condition or `None` (= null condition everywhere),
     /// * `cond_keep`: [B] f32, 1 = use `cond`, 0 = use the learned null condition.
-    pub fn forward(
-        &self,
-        x_t: &Tensor,
-        t: &Tensor,
-        cond: Option<&Tensor>,
-        cond_keep: &Tensor,
-    ) -> candle_core::Result<Tensor> {
+    pub fn forward(&self, x_t: &Tensor, t: &Tensor, cond: Option<&Tensor>, cond_keep: &Tensor) -> candle_core::Result<Tensor> {
         self.forward_masked(x_t, t, cond, cond_keep, None)
     }
 
@@ -435,11 +380,7 @@ impl Denoiser {
     ) -> candle_core::Result<Tensor> {
         let (b, f, fd) = x_t.dims3()?;
         if fd != self.cfg.feature_dim || f > self.cfg.window_len {
-            candle_core::bail!(
-                "x_t is [{b},{f},{fd}], model expects [B,<={},{}]",
-                self.cfg.window_len,
-                self.cfg.feature_dim
-            );
+            candle_core::bail!("x_t is [{b},{f},{fd}], model expects [B,<={},{}]", self.cfg.window_len, self.cfg.feature_dim);
         }
         let null = self.null_cond.narrow(0, 0, f)?.unsqueeze(0)?;
         // The residual base B: the condition where it is kept, zero (the mean pose) elsewhere.
@@ -479,11 +420,7 @@ impl Denoiser {
         let pos = self.pos.narrow(0, 0, f)?.unsqueeze(0)?;
         // Timestep is added to every token rather than given as an extra token: same
         // effect for this size, and avoids a concat/narrow pair and a 61st attention row.
-        let mut h = self
-            .input
-            .forward(&inp)?
-            .broadcast_add(&pos)?
-            .broadcast_add(&temb)?;
+        let mut h = self.input.forward(&inp)?.broadcast_add(&pos)?.broadcast_add(&temb)?;
         let key_bias = match mask {
             None => None,
             Some(m) => Some(((m.to_dtype(DType::F32)? - 1.0)? * 1e9)?.reshape((b, 1, 1, f))?),
@@ -545,9 +482,7 @@ impl Denoiser {
             schedule: self.meta.schedule.clone(),
         };
         let json = serde_json::to_string_pretty(&saved)?;
-        crate::atomic::write_with(&dir.join(CONFIG_FILE), |tmp| {
-            Ok(std::fs::write(tmp, &json)?)
-        })?;
+        crate::atomic::write_with(&dir.join(CONFIG_FILE), |tmp| Ok(std::fs::write(tmp, &json)?))?;
         Ok(())
     }
 
@@ -568,11 +503,7 @@ impl Denoiser {
     fn from_saved(saved: SavedModelConfig, weights: Vec<u8>) -> anyhow::Result<Self> {
         let vb = VarBuilder::from_buffered_safetensors(weights, DType::F32, &Device::Cpu)?;
         let mut model = Denoiser::new(vb, &saved.model)?;
-        model.set_meta(ModelMeta {
-            norm_mean: saved.norm_mean,
-            norm_std: saved.norm_std,
-            schedule: saved.schedule,
-        });
+        model.set_meta(ModelMeta { norm_mean: saved.norm_mean, norm_std: saved.norm_std, schedule: saved.schedule });
         Ok(model)
     }
 }
@@ -596,20 +527,13 @@ pub fn tune_matmul_threading() {
 /// Reads `dir/config.json`.
 pub fn read_saved_config(dir: &Path) -> anyhow::Result<SavedModelConfig> {
     let path = dir.join(CONFIG_FILE);
-    let text =
-        std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?;
+    let text = std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?;
     serde_json::from_str(&text).with_context(|| format!("parsing {}", path.display()))
 }
 
 /// Analytic matmul FLOPs of one forward pass of `cfg` over `batch` full windows.
 pub fn flops_per_forward(cfg: &ModelConfig, batch: usize) -> u64 {
-    let (b, f, d, fd, ff) = (
-        batch as u64,
-        cfg.window_len as u64,
-        cfg.d_model as u64,
-        cfg.feature_dim as u64,
-        cfg.d_ff as u64,
-    );
+    let (b, f, d, fd, ff) = (batch as u64, cfg.window_len as u64, cfg.d_model as u64, cfg.feature_dim as u64, cfg.d_ff as u64);
     let tokens = b * f;
     let input = 2 * tokens * (2 * fd) * d;
     let time = 2 * b * d * d * 2;
@@ -645,4 +569,3 @@ fn set_param(t: &Tensor, value: &Tensor) -> candle_core::Result<()> {
     let var = candle_core::Var::from_tensor(t)?;
     var.set(value)
 }
-

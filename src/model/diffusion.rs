@@ -26,12 +26,7 @@ pub struct ScheduleConfig {
 
 impl Default for ScheduleConfig {
     fn default() -> Self {
-        ScheduleConfig {
-            kind: "cosine".into(),
-            timesteps: 1000,
-            cosine_s: 0.008,
-            max_beta: 0.999,
-        }
+        ScheduleConfig { kind: "cosine".into(), timesteps: 1000, cosine_s: 0.008, max_beta: 0.999 }
     }
 }
 
@@ -55,50 +50,32 @@ pub struct Schedule {
 impl Schedule {
     /// Nichol & Dhariwal cosine schedule, s = 0.008, betas clipped at 0.999.
     pub fn cosine(timesteps: usize) -> Self {
-        Self::from_config(&ScheduleConfig {
-            timesteps,
-            ..ScheduleConfig::default()
-        })
+        Self::from_config(&ScheduleConfig { timesteps, ..ScheduleConfig::default() })
     }
 
     pub fn from_config(cfg: &ScheduleConfig) -> Self {
         assert!(cfg.timesteps > 0, "schedule needs at least one timestep");
         let n = cfg.timesteps;
         let f = |t: f64| {
-            let x =
-                (t / n as f64 + cfg.cosine_s) / (1.0 + cfg.cosine_s) * std::f64::consts::FRAC_PI_2;
+            let x = (t / n as f64 + cfg.cosine_s) / (1.0 + cfg.cosine_s) * std::f64::consts::FRAC_PI_2;
             x.cos().powi(2)
         };
-        let betas: Vec<f64> = (0..n)
-            .map(|i| (1.0 - f(i as f64 + 1.0) / f(i as f64)).min(cfg.max_beta))
-            .collect();
+        let betas: Vec<f64> = (0..n).map(|i| (1.0 - f(i as f64 + 1.0) / f(i as f64)).min(cfg.max_beta)).collect();
         let mut alphas_cumprod = Vec::with_capacity(n);
         let mut acc = 1.0;
         for b in &betas {
             acc *= 1.0 - b;
             alphas_cumprod.push(acc);
         }
-        let alphas_cumprod_prev: Vec<f64> = (0..n)
-            .map(|i| if i == 0 { 1.0 } else { alphas_cumprod[i - 1] })
-            .collect();
-        let posterior_variance = (0..n)
-            .map(|i| betas[i] * (1.0 - alphas_cumprod_prev[i]) / (1.0 - alphas_cumprod[i]))
-            .collect();
-        let posterior_mean_coef1 = (0..n)
-            .map(|i| betas[i] * alphas_cumprod_prev[i].sqrt() / (1.0 - alphas_cumprod[i]))
-            .collect();
-        let posterior_mean_coef2 = (0..n)
-            .map(|i| {
-                (1.0 - alphas_cumprod_prev[i]) * (1.0 - betas[i]).sqrt() / (1.0 - alphas_cumprod[i])
-            })
-            .collect();
+        let alphas_cumprod_prev: Vec<f64> = (0..n).map(|i| if i == 0 { 1.0 } else { alphas_cumprod[i - 1] }).collect();
+        let posterior_variance = (0..n).map(|i| betas[i] * (1.0 - alphas_cumprod_prev[i]) / (1.0 - alphas_cumprod[i])).collect();
+        let posterior_mean_coef1 = (0..n).map(|i| betas[i] * alphas_cumprod_prev[i].sqrt() / (1.0 - alphas_cumprod[i])).collect();
+        let posterior_mean_coef2 =
+            (0..n).map(|i| (1.0 - alphas_cumprod_prev[i]) * (1.0 - betas[i]).sqrt() / (1.0 - alphas_cumprod[i])).collect();
         Schedule {
             config: cfg.clone(),
             sqrt_alphas_cumprod: alphas_cumprod.iter().map(|a| a.sqrt()).collect(),
-            sqrt_one_minus_alphas_cumprod: alphas_cumprod
-                .iter()
-                .map(|a| (1.0 - a).sqrt())
-                .collect(),
+            sqrt_one_minus_alphas_cumprod: alphas_cumprod.iter().map(|a| (1.0 - a).sqrt()).collect(),
             betas,
             alphas_cumprod,
             alphas_cumprod_prev,
@@ -132,15 +109,8 @@ impl Schedule {
 
     /// One ancestral DDPM step t -> t-1 from an x0 prediction: posterior mean plus
     /// sqrt(posterior variance) * noise; at t = 0 the mean alone is returned.
-    pub fn ddpm_step(
-        &self,
-        x_t: &Tensor,
-        x0_hat: &Tensor,
-        t: usize,
-        noise: &Tensor,
-    ) -> Result<Tensor> {
-        let mean =
-            ((x0_hat * self.posterior_mean_coef1[t])? + (x_t * self.posterior_mean_coef2[t])?)?;
+    pub fn ddpm_step(&self, x_t: &Tensor, x0_hat: &Tensor, t: usize, noise: &Tensor) -> Result<Tensor> {
+        let mean = ((x0_hat * self.posterior_mean_coef1[t])? + (x_t * self.posterior_mean_coef2[t])?)?;
         if t == 0 {
             return Ok(mean);
         }
@@ -150,23 +120,12 @@ impl Schedule {
     /// One DDIM step t -> t_prev (None = all the way to clean data) from an x0 prediction.
     /// `eta` = 0 is deterministic DDIM, 1 matches DDPM's variance; `noise` is only read
     /// when the step has non-zero variance.
-    pub fn ddim_step(
-        &self,
-        x_t: &Tensor,
-        x0_hat: &Tensor,
-        t: usize,
-        t_prev: Option<usize>,
-        eta: f64,
-        noise: &Tensor,
-    ) -> Result<Tensor> {
+    pub fn ddim_step(&self, x_t: &Tensor, x0_hat: &Tensor, t: usize, t_prev: Option<usize>, eta: f64, noise: &Tensor) -> Result<Tensor> {
         let a_t = self.alphas_cumprod[t];
         let a_prev = t_prev.map_or(1.0, |p| self.alphas_cumprod[p]);
         // Implied noise of the x0 prediction.
         let eps = ((x_t - (x0_hat * a_t.sqrt())?)? / (1.0 - a_t).sqrt())?;
-        let sigma = eta
-            * ((1.0 - a_prev) / (1.0 - a_t) * (1.0 - a_t / a_prev))
-                .max(0.0)
-                .sqrt();
+        let sigma = eta * ((1.0 - a_prev) / (1.0 - a_t) * (1.0 - a_t / a_prev)).max(0.0).sqrt();
         let dir = (1.0 - a_prev - sigma * sigma).max(0.0).sqrt();
         let out = ((x0_hat * a_prev.sqrt())? + (eps * dir)?)?;
         if sigma > 0.0 {
@@ -184,9 +143,7 @@ pub fn strided_timesteps(total: usize, steps: usize) -> Vec<usize> {
     if steps == 1 {
         return vec![total - 1];
     }
-    let mut ts: Vec<usize> = (0..steps)
-        .map(|i| ((i as f64) * (total - 1) as f64 / (steps - 1) as f64).round() as usize)
-        .collect();
+    let mut ts: Vec<usize> = (0..steps).map(|i| ((i as f64) * (total - 1) as f64 / (steps - 1) as f64).round() as usize).collect();
     ts.dedup();
     ts.reverse();
     ts
@@ -217,13 +174,7 @@ pub fn randn_tensor(rng: &mut ChaCha8Rng, shape: &[usize]) -> Result<Tensor> {
 /// Full ancestral DDPM sampling from `x_start` at timestep `t_start` (T-1 for pure noise,
 /// lower to start from a noised guess) down to 0.
 /// `denoise(x_t, step_index, t)` returns x0_hat; it may modify the prediction freely.
-pub fn ddpm_sample<F>(
-    sched: &Schedule,
-    x_start: Tensor,
-    t_start: usize,
-    rng: &mut ChaCha8Rng,
-    mut denoise: F,
-) -> anyhow::Result<Tensor>
+pub fn ddpm_sample<F>(sched: &Schedule, x_start: Tensor, t_start: usize, rng: &mut ChaCha8Rng, mut denoise: F) -> anyhow::Result<Tensor>
 where
     F: FnMut(&Tensor, usize, usize) -> anyhow::Result<Tensor>,
 {
@@ -257,11 +208,7 @@ where
     for (i, &t) in timesteps.iter().enumerate() {
         let x0_hat = denoise(&x, i, t)?;
         let t_prev = timesteps.get(i + 1).copied();
-        let noise = if eta > 0.0 {
-            randn_tensor(rng, &shape)?
-        } else {
-            x.zeros_like()?
-        };
+        let noise = if eta > 0.0 { randn_tensor(rng, &shape)? } else { x.zeros_like()? };
         x = sched.ddim_step(&x, &x0_hat, t, t_prev, eta, &noise)?;
     }
     Ok(x)

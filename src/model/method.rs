@@ -36,14 +36,8 @@ pub enum Method {
 
 impl Method {
     /// All methods, in documentation order.
-    pub const ALL: [Method; 6] = [
-        Method::Refine,
-        Method::NoTolerance,
-        Method::Blend,
-        Method::SoftMask,
-        Method::Guidance,
-        Method::Inbetween,
-    ];
+    pub const ALL: [Method; 6] =
+        [Method::Refine, Method::NoTolerance, Method::Blend, Method::SoftMask, Method::Guidance, Method::Inbetween];
 
     /// The name used in the sidecar and on the command line.
     pub fn name(self) -> &'static str {
@@ -71,12 +65,7 @@ impl FromStr for Method {
             .iter()
             .copied()
             .find(|m| m.name() == s)
-            .ok_or_else(|| {
-                format!(
-                    "unknown method `{s}`; expected one of: {}",
-                    names(Method::ALL.iter().map(|m| m.name()))
-                )
-            })
+            .ok_or_else(|| format!("unknown method `{s}`; expected one of: {}", names(Method::ALL.iter().map(|m| m.name()))))
     }
 }
 
@@ -125,12 +114,6 @@ impl FromStr for SamplerKind {
             .iter()
             .copied()
             .find(|k| k.name() == s)
-            .ok_or_else(|| {
-                format!(
-                    "unknown sampler kind `{s}`; expected one of: {}",
-                    names(SamplerKind::ALL.iter().map(|k| k.name()))
-                )
-            })
+            .ok_or_else(|| format!("unknown sampler kind `{s}`; expected one of: {}", names(SamplerKind::ALL.iter().map(|k| k.name()))))
     }
 }
-

@@ -15,11 +15,11 @@ use candle_core::{Device, Tensor};
 use rand_chacha::ChaCha8Rng;
 
 use crate::model::baselines;
-pub use crate::model::window::{carry_weight, joint_dims, tolerance_row, MethodParams, ModelKey, WindowProblem};
 use crate::model::diffusion;
+pub use crate::model::window::{carry_weight, joint_dims, tolerance_row, MethodParams, ModelKey, WindowProblem};
+use crate::model::{Cancelled, Denoiser, Prior};
 use crate::motion::features::{self, Normalizer, FEATURE_DIM};
 use crate::motion::kinematics::{mat_to_6d, sixd_to_mat};
-use crate::model::{Cancelled, Denoiser, Prior};
 use crate::motion::skeleton::NUM_JOINTS;
 
 pub use crate::model::method::SamplerKind;
@@ -76,11 +76,7 @@ pub const SEARCH_FRAMES: i64 = 10;
 
 /// Squared distance between a key and a frame on the key's posed joints (raw features).
 pub fn key_distance(key: &ModelKey, row: &[f32]) -> f32 {
-    (0..NUM_JOINTS)
-        .filter(|&j| key.posed[j])
-        .flat_map(joint_dims)
-        .map(|d| (key.pose[d] - row[d]).powi(2))
-        .sum()
+    (0..NUM_JOINTS).filter(|&j| key.posed[j]).flat_map(joint_dims).map(|d| (key.pose[d] - row[d]).powi(2)).sum()
 }
 
 /// The frame of `rows` within ±`SEARCH_FRAMES` of the key's authored frame that best matches it.
@@ -91,7 +87,8 @@ pub fn best_match(key: &ModelKey, rows: &[f32], valid: usize, search: i64) -> us
     let mut best_d = f32::MAX;
     for f in lo..=hi {
         // A tiny pull towards the authored frame settles near-ties (a held pose matches many frames).
-        let d = key_distance(key, &rows[f as usize * FEATURE_DIM..(f as usize + 1) * FEATURE_DIM]) + TIE_BREAK * (f - key.frame).abs() as f32;
+        let d =
+            key_distance(key, &rows[f as usize * FEATURE_DIM..(f as usize + 1) * FEATURE_DIM]) + TIE_BREAK * (f - key.frame).abs() as f32;
         let f = f as usize;
         if d < best_d {
             best_d = d;
@@ -237,9 +234,8 @@ pub fn sample_window(
     let (model, sched, norm) = (&prior.model, &prior.schedule, &prior.normalizer);
     let frames = model.config().window_len;
     let mut refined: Vec<Vec<f32>> = problem.keys.iter().map(|k| k.pose.clone()).collect();
-    let keyed = |refined: &[Vec<f32>]| -> Vec<(i64, Vec<f32>)> {
-        problem.keys.iter().zip(refined).map(|(k, r)| (k.frame, r.clone())).collect()
-    };
+    let keyed =
+        |refined: &[Vec<f32>]| -> Vec<(i64, Vec<f32>)> { problem.keys.iter().zip(refined).map(|(k, r)| (k.frame, r.clone())).collect() };
     let mut x_cond = to_tensor(&normalized(norm, &build_condition(&keyed(&refined), &problem.carried, frames)), 1, frames)?;
     let masks = baselines::KeyMasks::new(problem, frames, norm, method);
     let one = Tensor::new(&[1f32], &Device::Cpu)?;
@@ -313,4 +309,3 @@ pub fn shift_root(rows: &mut [f32], dx: f32, dz: f32) {
         row[2] += dz;
     }
 }
-

@@ -821,7 +821,10 @@ fn read_channels(line: &str, listed: &[Range<usize>]) -> Result<Vec<Channel>, St
     for range in names {
         let word = &line[range.clone()];
         let Some(channel) = Channel::from_name(word) else {
-            return Err(format!("unknown channel {}: expected Xposition, Yposition, Zposition, Xrotation, Yrotation or Zrotation", quote(word)));
+            return Err(format!(
+                "unknown channel {}: expected Xposition, Yposition, Zposition, Xrotation, Yrotation or Zrotation",
+                quote(word)
+            ));
         };
         if channels.contains(&channel) {
             return Err(format!("CHANNELS lists {} twice", channel.name()));

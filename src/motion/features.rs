@@ -4,7 +4,7 @@
 //! to the first frame of the clip; y = height, absolute), then the 6D local rotation of each of
 //! the 19 canonical joints (the hip's is its world rotation).
 
-use crate::motion::kinematics::{mat_to_6d, slerp_mat, sixd_to_mat, Mat3, Vec3};
+use crate::motion::kinematics::{mat_to_6d, sixd_to_mat, slerp_mat, Mat3, Vec3};
 use crate::motion::retarget::CanonicalMotion;
 use crate::motion::skeleton::{mirror_partner, NUM_JOINTS};
 

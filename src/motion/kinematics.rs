@@ -6,7 +6,6 @@
 //! channels or, for files whose position channels are translations, the channels alone.
 //! 6D rotation (Zhou et al. 2019) = the first two columns of the matrix.
 
-
 pub type Vec3 = [f64; 3];
 pub type Mat3 = [[f64; 3]; 3];
 /// Unit quaternion `[w, x, y, z]`.
@@ -140,12 +139,7 @@ pub fn slerp(a: Quat, b: Quat, t: f64) -> Quat {
         b
     };
     if d > 0.9995 {
-        return quat_normalize([
-            a[0] + t * (b[0] - a[0]),
-            a[1] + t * (b[1] - a[1]),
-            a[2] + t * (b[2] - a[2]),
-            a[3] + t * (b[3] - a[3]),
-        ]);
+        return quat_normalize([a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1]), a[2] + t * (b[2] - a[2]), a[3] + t * (b[3] - a[3])]);
     }
     let theta = d.acos();
     let s = theta.sin();

@@ -149,10 +149,8 @@ pub fn jitter(m: &CanonicalMotion) -> f64 {
     let mut sum = 0.0;
     for f in 0..p.len() - 3 {
         for j in 0..NUM_JOINTS {
-            let d: f64 = (0..3)
-                .map(|a| (p[f + 3][j][a] - 3.0 * p[f + 2][j][a] + 3.0 * p[f + 1][j][a] - p[f][j][a]).powi(2))
-                .sum::<f64>()
-                .sqrt();
+            let d: f64 =
+                (0..3).map(|a| (p[f + 3][j][a] - 3.0 * p[f + 2][j][a] + 3.0 * p[f + 1][j][a] - p[f][j][a]).powi(2)).sum::<f64>().sqrt();
             sum += d;
         }
     }
@@ -315,7 +313,9 @@ pub fn pose_speed_features(m: &CanonicalMotion) -> Vec<Vec<f64>> {
         .map(|f| {
             let mut row = Vec::with_capacity(POSE_SPEED_DIM);
             row.extend(q[f].iter().flatten());
-            row.extend(q[f].iter().zip(&q[f - 1]).map(|(a, b)| crate::motion::kinematics::norm(crate::motion::kinematics::sub(*a, *b)) * m.fps));
+            row.extend(
+                q[f].iter().zip(&q[f - 1]).map(|(a, b)| crate::motion::kinematics::norm(crate::motion::kinematics::sub(*a, *b)) * m.fps),
+            );
             row
         })
         .collect()
@@ -496,7 +496,8 @@ pub fn bootstrap_fid(gen: &[Vec<f64>], real: &[Vec<f64>], reps: usize, seed: u64
         return FidEstimate { fid, lo: fid, hi: fid };
     }
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let draw = |x: &[Vec<f64>], rng: &mut ChaCha8Rng| -> Vec<Vec<f64>> { (0..x.len()).map(|_| x[rng.gen_range(0..x.len())].clone()).collect() };
+    let draw =
+        |x: &[Vec<f64>], rng: &mut ChaCha8Rng| -> Vec<Vec<f64>> { (0..x.len()).map(|_| x[rng.gen_range(0..x.len())].clone()).collect() };
     let fids: Vec<f64> = (0..reps)
         .map(|_| {
             let g = draw(gen, &mut rng);

@@ -13,7 +13,9 @@ use std::path::Path;
 use anyhow::{bail, Result};
 
 use crate::motion::bvh::Bvh;
-use crate::motion::kinematics::{cross, dot, forward_kinematics, mat_mul, mat_vec, normalize, norm, rotation_between, sub, transpose, Mat3, Vec3, IDENTITY};
+use crate::motion::kinematics::{
+    cross, dot, forward_kinematics, mat_mul, mat_vec, norm, normalize, rotation_between, sub, transpose, Mat3, Vec3, IDENTITY,
+};
 use crate::motion::pose::{bvh_local_pose, set_bvh_local_pose};
 use crate::motion::skeleton::{self, JointMap, CANONICAL, NUM_JOINTS};
 
@@ -431,7 +433,18 @@ impl RigMapping {
                 }
             }
         }
-        Ok(RigMapping { map, bind_world: bw.rot, bind_local: bind_local_rot, world_to_canonical: w, align, leg_scale, height_scale, cm_per_unit, up_axis, bind_description })
+        Ok(RigMapping {
+            map,
+            bind_world: bw.rot,
+            bind_local: bind_local_rot,
+            world_to_canonical: w,
+            align,
+            leg_scale,
+            height_scale,
+            cm_per_unit,
+            up_axis,
+            bind_description,
+        })
     }
 
     /// Source units (in canonical axes) to canonical centimetres, or back with `inverse`.
@@ -513,10 +526,7 @@ impl RigMapping {
             for j in 0..rots.len() {
                 let parent_world = parents[j].map(|p| world[p]).unwrap_or(IDENTITY);
                 if let Some(c) = mapped_to[j] {
-                    let target = mat_mul(
-                        &mat_mul(&mat_mul(&mat_mul(&wt, &cworld[c]), &transpose(&self.align[c])), w),
-                        &self.bind_world[j],
-                    );
+                    let target = mat_mul(&mat_mul(&mat_mul(&mat_mul(&wt, &cworld[c]), &transpose(&self.align[c])), w), &self.bind_world[j]);
                     rots[j] = mat_mul(&transpose(&parent_world), &target);
                 }
                 world.push(mat_mul(&parent_world, &rots[j]));
@@ -570,8 +580,5 @@ fn foot_tip(bvh: &Bvh, bw: &PoseWorld, foot: usize) -> Option<Vec3> {
 fn guess_cm_per_unit(leg_units: f64) -> f64 {
     const CANDIDATES: [f64; 5] = [1.0, 100.0, 2.54, 5.644, 10.0];
     let target = canonical_leg_length();
-    *CANDIDATES
-        .iter()
-        .min_by(|a, b| ((leg_units * **a) / target).ln().abs().total_cmp(&((leg_units * **b) / target).ln().abs()))
-        .unwrap()
+    *CANDIDATES.iter().min_by(|a, b| ((leg_units * **a) / target).ln().abs().total_cmp(&((leg_units * **b) / target).ln().abs())).unwrap()
 }

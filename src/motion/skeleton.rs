@@ -131,7 +131,14 @@ pub fn template_bvh(frames: usize, fps: f64) -> Bvh {
             vec![Channel::Zrotation, Channel::Xrotation, Channel::Yrotation]
         };
         let n = channels.len();
-        joints.push(Joint { name: c.name.to_string(), parent: c.parent, offset: c.offset, channels, first_channel: first, end_site: c.end_site });
+        joints.push(Joint {
+            name: c.name.to_string(),
+            parent: c.parent,
+            offset: c.offset,
+            channels,
+            first_channel: first,
+            end_site: c.end_site,
+        });
         first += n;
     }
     let mut motion = vec![0.0; frames * first];
@@ -502,7 +509,12 @@ impl Search<'_> {
 /// file with its own names first and other conventions' names for joints it has no name for (a
 /// name a convention gives one role never plays another under it); the best-scoring reading wins,
 /// the earlier convention on a tie.
-fn map_skeleton(names: &[String], parents: Option<&[Option<usize>]>, user_map: &BTreeMap<String, String>, file: &str) -> Result<JointMap, UnknownRig> {
+fn map_skeleton(
+    names: &[String],
+    parents: Option<&[Option<usize>]>,
+    user_map: &BTreeMap<String, String>,
+    file: &str,
+) -> Result<JointMap, UnknownRig> {
     let data = RigData::get();
     let keys: Vec<Vec<String>> = names.iter().map(|n| name_keys(n, &data.prefixes)).collect();
     let mut by_key: std::collections::HashMap<&str, Vec<usize>> = std::collections::HashMap::new();
@@ -516,7 +528,9 @@ fn map_skeleton(names: &[String], parents: Option<&[Option<usize>]>, user_map: &
     for (ci, c) in CANONICAL.iter().enumerate() {
         if let Some((user, _)) = user_map.iter().find(|(_, canon)| canon.as_str() == c.name) {
             let user_key = name_keys(user, &data.prefixes).into_iter().next();
-            fixed[ci] = Some(names.iter().position(|n| n == user).or_else(|| user_key.and_then(|u| keys.iter().position(|k| k.first() == Some(&u)))));
+            fixed[ci] = Some(
+                names.iter().position(|n| n == user).or_else(|| user_key.and_then(|u| keys.iter().position(|k| k.first() == Some(&u)))),
+            );
         }
     }
     let user_sources: Vec<usize> = fixed.iter().flatten().flatten().copied().collect();
@@ -541,8 +555,9 @@ fn map_skeleton(names: &[String], parents: Option<&[Option<usize>]>, user_map: &
     // The most any convention could reach (every joint some name was found for), and the most of
     // its own names each convention could use: a convention that cannot reach the best so far is
     // not searched.
-    let reach_all =
-        (0..NUM_JOINTS).filter(|&c| fixed[c].map_or(!hits[c].is_empty(), |u| u.is_some())).fold((0, 0), |(r, t), c| (r + required[c] as usize, t + 1));
+    let reach_all = (0..NUM_JOINTS)
+        .filter(|&c| fixed[c].map_or(!hits[c].is_empty(), |u| u.is_some()))
+        .fold((0, 0), |(r, t), c| (r + required[c] as usize, t + 1));
     let mut best: Option<(Score, usize, [Option<usize>; NUM_JOINTS])> = None;
     for ri in 0..data.rigs.len() {
         let own = (0..NUM_JOINTS).filter(|&c| fixed[c].map_or(hits[c].iter().any(|h| h.0 == ri), |u| u.is_some())).count();
@@ -604,8 +619,12 @@ fn map_skeleton(names: &[String], parents: Option<&[Option<usize>]>, user_map: &
     }
     let (_, ri, source) = best.expect("at least one convention");
     let convention = data.rigs[ri].name.clone();
-    let missing: Vec<String> =
-        CANONICAL.iter().zip(source.iter()).filter(|(c, s)| s.is_none() && !OPTIONAL_JOINTS.contains(&c.name)).map(|(c, _)| c.name.to_string()).collect();
+    let missing: Vec<String> = CANONICAL
+        .iter()
+        .zip(source.iter())
+        .filter(|(c, s)| s.is_none() && !OPTIONAL_JOINTS.contains(&c.name))
+        .map(|(c, _)| c.name.to_string())
+        .collect();
     if missing.is_empty() {
         return Ok(JointMap { convention, source });
     }

@@ -15,10 +15,10 @@ use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
+use crate::model::Progress;
 use crate::motion::bvh::Bvh;
 use crate::motion::features::{self, Normalizer, FEATURE_DIM};
 use crate::motion::retarget::{BindPose, RigMapping, RigOverrides};
-use crate::model::Progress;
 use crate::train::{Batch, BatchSource, Split};
 
 pub use crate::motion::features::{MODEL_FPS, WINDOW};
@@ -287,7 +287,12 @@ impl MocapDataset {
                 train_windows.extend(windows_of(i, t.frames, TRAIN_STRIDE));
             }
         }
-        let mut ds = MocapDataset { takes, train_windows, test_windows, normalizer: Normalizer { mean: vec![0.0; FEATURE_DIM], std: vec![1.0; FEATURE_DIM] } };
+        let mut ds = MocapDataset {
+            takes,
+            train_windows,
+            test_windows,
+            normalizer: Normalizer { mean: vec![0.0; FEATURE_DIM], std: vec![1.0; FEATURE_DIM] },
+        };
         ds.normalizer = ds.fit_normalizer();
         ds
     }
@@ -393,10 +398,7 @@ impl BatchSource for MocapDataset {
 }
 
 fn load_all(data_dir: &Path, files: &[PathBuf], manifest: &Manifest, progress: &mut dyn Progress) -> Result<Vec<Take>> {
-    let rels: Vec<String> = files
-        .iter()
-        .map(|f| f.strip_prefix(data_dir).unwrap_or(f).to_string_lossy().replace('\\', "/"))
-        .collect();
+    let rels: Vec<String> = files.iter().map(|f| f.strip_prefix(data_dir).unwrap_or(f).to_string_lossy().replace('\\', "/")).collect();
     let test_groups: std::collections::BTreeSet<String> = manifest.test.iter().map(|t| manifest.take_of(t)).collect();
     let threads = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1).min(4);
     let chunks: Vec<Vec<String>> = (0..threads).map(|i| rels.iter().skip(i).step_by(threads).cloned().collect()).collect();

@@ -54,8 +54,8 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
-use crate::model::diffusion::{randn_tensor, Schedule, ScheduleConfig};
 use crate::atomic::write_with as write_atomic;
+use crate::model::diffusion::{randn_tensor, Schedule, ScheduleConfig};
 use crate::model::{Denoiser, ModelConfig, ModelMeta, MODEL_FILE};
 
 pub const OPTIMIZER_FILE: &str = "optimizer.safetensors";
@@ -168,11 +168,8 @@ struct Ema {
 
 impl Ema {
     fn new(model: &Denoiser, decay: f64) -> candle_core::Result<Self> {
-        let mut params: Vec<(String, Tensor, Tensor)> = model
-            .named_params()
-            .iter()
-            .map(|(n, t)| Ok((n.clone(), t.clone(), t.detach().copy()?)))
-            .collect::<candle_core::Result<_>>()?;
+        let mut params: Vec<(String, Tensor, Tensor)> =
+            model.named_params().iter().map(|(n, t)| Ok((n.clone(), t.clone(), t.detach().copy()?))).collect::<candle_core::Result<_>>()?;
         params.sort_by(|a, b| a.0.cmp(&b.0));
         Ok(Ema { decay, params })
     }
@@ -239,31 +236,11 @@ pub struct AdamW {
 
 impl AdamW {
     pub fn new(varmap: &VarMap) -> candle_core::Result<Self> {
-        let mut params: Vec<(String, Var)> = varmap
-            .data()
-            .lock()
-            .unwrap()
-            .iter()
-            .map(|(k, v)| (k.clone(), v.clone()))
-            .collect();
+        let mut params: Vec<(String, Var)> = varmap.data().lock().unwrap().iter().map(|(k, v)| (k.clone(), v.clone())).collect();
         params.sort_by(|a, b| a.0.cmp(&b.0));
-        let m = params
-            .iter()
-            .map(|(_, p)| p.zeros_like())
-            .collect::<candle_core::Result<_>>()?;
-        let v = params
-            .iter()
-            .map(|(_, p)| p.zeros_like())
-            .collect::<candle_core::Result<_>>()?;
-        Ok(AdamW {
-            params,
-            m,
-            v,
-            step: 0,
-            beta1: 0.9,
-            beta2: 0.999,
-            eps: 1e-8,
-        })
+        let m = params.iter().map(|(_, p)| p.zeros_like()).collect::<candle_core::Result<_>>()?;
+        let v = params.iter().map(|(_, p)| p.zeros_like()).collect::<candle_core::Result<_>>()?;
+        Ok(AdamW { params, m, v, step: 0, beta1: 0.9, beta2: 0.999, eps: 1e-8 })
     }
 
     /// Weight decay only on matrices: decaying norms, biases or embeddings hurts.
@@ -273,37 +250,21 @@ impl AdamW {
 
     /// Applies one update; returns the global gradient norm before clipping.
     /// A parameter without a gradient is an error: it would silently never train.
-    pub fn step(
-        &mut self,
-        grads: &candle_core::backprop::GradStore,
-        lr: f64,
-        weight_decay: f64,
-        grad_clip: f64,
-    ) -> anyhow::Result<f64> {
+    pub fn step(&mut self, grads: &candle_core::backprop::GradStore, lr: f64, weight_decay: f64, grad_clip: f64) -> anyhow::Result<f64> {
         let mut gs = Vec::with_capacity(self.params.len());
         let mut sq = 0f64;
         for (name, p) in &self.params {
-            let g = grads
-                .get(p.as_tensor())
-                .with_context(|| format!("no gradient for {name}"))?;
+            let g = grads.get(p.as_tensor()).with_context(|| format!("no gradient for {name}"))?;
             sq += g.sqr()?.sum_all()?.to_scalar::<f32>()? as f64;
             gs.push(g.clone());
         }
         let norm = sq.sqrt();
-        let scale = if grad_clip > 0.0 && norm > grad_clip {
-            grad_clip / norm
-        } else {
-            1.0
-        };
+        let scale = if grad_clip > 0.0 && norm > grad_clip { grad_clip / norm } else { 1.0 };
         self.step += 1;
         let bc1 = 1.0 - self.beta1.powi(self.step as i32);
         let bc2 = 1.0 - self.beta2.powi(self.step as i32);
         for (i, (name, p)) in self.params.iter().enumerate() {
-            let g = if scale != 1.0 {
-                (&gs[i] * scale)?
-            } else {
-                gs[i].clone()
-            };
+            let g = if scale != 1.0 { (&gs[i] * scale)? } else { gs[i].clone() };
             let m = ((&self.m[i] * self.beta1)? + (&g * (1.0 - self.beta1))?)?;
             let v = ((&self.v[i] * self.beta2)? + (g.sqr()? * (1.0 - self.beta2))?)?;
             let update = ((&m / bc1)? / ((&v / bc2)?.sqrt()? + self.eps)?)?;
@@ -325,23 +286,15 @@ impl AdamW {
             map.insert(format!("m.{name}"), self.m[i].clone());
             map.insert(format!("v.{name}"), self.v[i].clone());
         }
-        map.insert(
-            "step".into(),
-            Tensor::new(&[self.step as u32], &Device::Cpu)?,
-        );
+        map.insert("step".into(), Tensor::new(&[self.step as u32], &Device::Cpu)?);
         write_atomic(path, |tmp| Ok(candle_core::safetensors::save(&map, tmp)?))
     }
 
     pub fn load(&mut self, path: &Path) -> anyhow::Result<()> {
-        let mut map = candle_core::safetensors::load(path, &Device::Cpu)
-            .with_context(|| format!("reading {}", path.display()))?;
+        let mut map = candle_core::safetensors::load(path, &Device::Cpu).with_context(|| format!("reading {}", path.display()))?;
         for (i, (name, p)) in self.params.iter().enumerate() {
-            let m = map
-                .remove(&format!("m.{name}"))
-                .with_context(|| format!("no m.{name}"))?;
-            let v = map
-                .remove(&format!("v.{name}"))
-                .with_context(|| format!("no v.{name}"))?;
+            let m = map.remove(&format!("m.{name}")).with_context(|| format!("no m.{name}"))?;
+            let v = map.remove(&format!("v.{name}")).with_context(|| format!("no v.{name}"))?;
             if m.dims() != p.dims() || v.dims() != p.dims() {
                 bail!("optimizer moment shape mismatch for {name}");
             }
@@ -368,37 +321,17 @@ struct Prepared {
     vel_mask_sum: f64,
 }
 
-fn prepare(
-    batch: &Batch,
-    frames: usize,
-    dim: usize,
-    sched: &Schedule,
-    cond_drop: f32,
-    rng: &mut ChaCha8Rng,
-) -> anyhow::Result<Prepared> {
+fn prepare(batch: &Batch, frames: usize, dim: usize, sched: &Schedule, cond_drop: f32, rng: &mut ChaCha8Rng) -> anyhow::Result<Prepared> {
     let b = batch.batch;
-    if batch.x0.len() != b * frames * dim
-        || batch.cond.len() != b * frames * dim
-        || batch.mask.len() != b * frames
-    {
+    if batch.x0.len() != b * frames * dim || batch.cond.len() != b * frames * dim || batch.mask.len() != b * frames {
         bail!("batch buffers do not match [{b},{frames},{dim}]");
     }
     let dev = Device::Cpu;
     let x0 = Tensor::from_slice(&batch.x0, (b, frames, dim), &dev)?;
     let cond = Tensor::from_slice(&batch.cond, (b, frames, dim), &dev)?;
     let mask = Tensor::from_slice(&batch.mask, (b, frames), &dev)?;
-    let ts: Vec<usize> = (0..b)
-        .map(|_| rng.gen_range(0..sched.timesteps()))
-        .collect();
-    let keep: Vec<f32> = (0..b)
-        .map(|_| {
-            if rng.gen::<f32>() < cond_drop {
-                0.0
-            } else {
-                1.0
-            }
-        })
-        .collect();
+    let ts: Vec<usize> = (0..b).map(|_| rng.gen_range(0..sched.timesteps())).collect();
+    let keep: Vec<f32> = (0..b).map(|_| if rng.gen::<f32>() < cond_drop { 0.0 } else { 1.0 }).collect();
     let noise = randn_tensor(rng, &[b, frames, dim])?;
     let x_t = sched.q_sample(&x0, &ts, &noise)?;
     let t = Tensor::from_vec(ts.iter().map(|&v| v as u32).collect::<Vec<_>>(), b, &dev)?;
@@ -426,20 +359,13 @@ fn loss_of(model: &Denoiser, p: &Prepared, velocity_weight: f32) -> candle_core:
     let x0_hat = model.forward_masked(&p.x_t, &p.t, Some(&p.cond), &p.keep, mask)?;
     let (_, f, d) = p.x0.dims3()?;
     let m3 = p.mask.unsqueeze(2)?;
-    let x0_loss = ((&x0_hat - &p.x0)?.sqr()?.broadcast_mul(&m3)?.sum_all()?
-        / (p.mask_sum * d as f64).max(1.0))?;
+    let x0_loss = ((&x0_hat - &p.x0)?.sqr()?.broadcast_mul(&m3)?.sum_all()? / (p.mask_sum * d as f64).max(1.0))?;
     if velocity_weight == 0.0 || f < 2 {
         return Ok(x0_loss);
     }
-    let vel = |x: &Tensor| -> candle_core::Result<Tensor> {
-        x.narrow(1, 1, f - 1)? - x.narrow(1, 0, f - 1)?
-    };
+    let vel = |x: &Tensor| -> candle_core::Result<Tensor> { x.narrow(1, 1, f - 1)? - x.narrow(1, 0, f - 1)? };
     let vm = (p.mask.narrow(1, 1, f - 1)? * p.mask.narrow(1, 0, f - 1)?)?.unsqueeze(2)?;
-    let vel_loss = ((vel(&x0_hat)? - vel(&p.x0)?)?
-        .sqr()?
-        .broadcast_mul(&vm)?
-        .sum_all()?
-        / (p.vel_mask_sum * d as f64).max(1.0))?;
+    let vel_loss = ((vel(&x0_hat)? - vel(&p.x0)?)?.sqr()?.broadcast_mul(&vm)?.sum_all()? / (p.vel_mask_sum * d as f64).max(1.0))?;
     x0_loss + (vel_loss * velocity_weight as f64)?
 }
 
@@ -454,10 +380,7 @@ pub fn tune_allocator() {
     #[cfg(all(target_os = "linux", target_env = "gnu"))]
     {
         extern "C" {
-            fn mallopt(
-                param: std::os::raw::c_int,
-                value: std::os::raw::c_int,
-            ) -> std::os::raw::c_int;
+            fn mallopt(param: std::os::raw::c_int, value: std::os::raw::c_int) -> std::os::raw::c_int;
         }
         const M_TRIM_THRESHOLD: std::os::raw::c_int = -1;
         const M_MMAP_THRESHOLD: std::os::raw::c_int = -3;
@@ -489,24 +412,12 @@ fn eval_rng(seed: u64) -> ChaCha8Rng {
     ChaCha8Rng::seed_from_u64(mix64(seed ^ 0x7E57_7E57_7E57_7E57))
 }
 
-fn evaluate(
-    model: &Denoiser,
-    source: &dyn BatchSource,
-    opts: &TrainOptions,
-    sched: &Schedule,
-) -> anyhow::Result<f64> {
+fn evaluate(model: &Denoiser, source: &dyn BatchSource, opts: &TrainOptions, sched: &Schedule) -> anyhow::Result<f64> {
     let mut rng = eval_rng(opts.seed);
     let mut total = 0.0;
     for _ in 0..opts.eval_batches {
         let batch = source.sample(&mut rng, opts.batch_size, Split::Test);
-        let p = prepare(
-            &batch,
-            source.window_len(),
-            source.feature_dim(),
-            sched,
-            opts.cond_drop,
-            &mut rng,
-        )?;
+        let p = prepare(&batch, source.window_len(), source.feature_dim(), sched, opts.cond_drop, &mut rng)?;
         total += loss_of(model, &p, opts.velocity_weight)?.to_scalar::<f32>()? as f64;
     }
     Ok(total / opts.eval_batches as f64)
@@ -529,9 +440,7 @@ fn read_state(dir: &Path) -> anyhow::Result<Option<TrainState>> {
         return Ok(None);
     }
     let text = std::fs::read_to_string(&path)?;
-    Ok(Some(
-        serde_json::from_str(&text).with_context(|| format!("parsing {}", path.display()))?,
-    ))
+    Ok(Some(serde_json::from_str(&text).with_context(|| format!("parsing {}", path.display()))?))
 }
 
 /// Keeps the header and the rows up to `max_step`, dropping rows a killed run wrote past
@@ -558,19 +467,18 @@ pub fn train(source: &dyn BatchSource, opts: &TrainOptions) -> anyhow::Result<Tr
 
 /// As [`train`], reporting steps, losses and warnings to `progress`; `false` from it stops the
 /// run after a checkpoint (as a kill would, but clean).
-pub fn train_with_progress(source: &dyn BatchSource, opts: &TrainOptions, progress: &mut dyn crate::model::Progress) -> anyhow::Result<TrainSummary> {
+pub fn train_with_progress(
+    source: &dyn BatchSource,
+    opts: &TrainOptions,
+    progress: &mut dyn crate::model::Progress,
+) -> anyhow::Result<TrainSummary> {
     tune_allocator();
     let dir = &opts.out_dir;
     std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-    if opts.batch_size == 0
-        || opts.checkpoint_every == 0
-        || opts.log_every == 0
-        || opts.eval_every == 0
-    {
+    if opts.batch_size == 0 || opts.checkpoint_every == 0 || opts.log_every == 0 || opts.eval_every == 0 {
         bail!("batch_size, checkpoint_every, log_every and eval_every must be positive");
     }
-    if source.feature_dim() != opts.model.feature_dim || source.window_len() > opts.model.window_len
-    {
+    if source.feature_dim() != opts.model.feature_dim || source.window_len() > opts.model.window_len {
         bail!(
             "data is [{} frames, {} features] but the model is [{}, {}]",
             source.window_len(),
@@ -598,11 +506,7 @@ pub fn train_with_progress(source: &dyn BatchSource, opts: &TrainOptions, progre
     };
     let (mut model, mut varmap) = Denoiser::fresh(&model_cfg, opts.seed)?;
     let (mean, std) = source.normalisation();
-    model.set_meta(ModelMeta {
-        norm_mean: mean,
-        norm_std: std,
-        schedule: opts.schedule.clone(),
-    });
+    model.set_meta(ModelMeta { norm_mean: mean, norm_std: std, schedule: opts.schedule.clone() });
     let mut opt = AdamW::new(&varmap)?;
     let mut ema = if opts.ema_decay > 0.0 { Some(Ema::new(&model, opts.ema_decay)?) } else { None };
 
@@ -615,19 +519,12 @@ pub fn train_with_progress(source: &dyn BatchSource, opts: &TrainOptions, progre
     let log_path = dir.join(LOG_FILE);
     if let Some(state) = &previous {
         if state.seed != opts.seed {
-            bail!(
-                "checkpoint was trained with seed {}, not {}",
-                state.seed,
-                opts.seed
-            );
+            bail!("checkpoint was trained with seed {}, not {}", state.seed, opts.seed);
         }
         if fingerprint(&dir.join(MODEL_FILE))? != state.model_fingerprint
             || fingerprint(&dir.join(OPTIMIZER_FILE))? != state.optimizer_fingerprint
         {
-            bail!(
-                "checkpoint in {} is torn (files from different steps)",
-                dir.display()
-            );
+            bail!("checkpoint in {} is torn (files from different steps)", dir.display());
         }
         varmap.load(dir.join(MODEL_FILE))?;
         opt.load(&dir.join(OPTIMIZER_FILE))?;
@@ -636,11 +533,7 @@ pub fn train_with_progress(source: &dyn BatchSource, opts: &TrainOptions, progre
             ema.load(&dir.join(EMA_DIR))?;
         }
         if opt.step != state.step {
-            bail!(
-                "optimizer is at step {} but train_state says {}",
-                opt.step,
-                state.step
-            );
+            bail!("optimizer is at step {} but train_state says {}", opt.step, state.step);
         }
         step = state.step;
         elapsed_before = state.elapsed_s;
@@ -693,11 +586,7 @@ pub fn train_with_progress(source: &dyn BatchSource, opts: &TrainOptions, progre
 
         let is_last = step == end;
         let do_eval = opts.eval_batches > 0 && (step % opts.eval_every == 0 || is_last);
-        let test = if do_eval {
-            Some(evaluate(&model, source, opts, &sched)?)
-        } else {
-            None
-        };
+        let test = if do_eval { Some(evaluate(&model, source, opts, &sched)?) } else { None };
         if test.is_some() {
             last_test = test;
         }
@@ -756,18 +645,12 @@ pub struct LogRow {
 
 /// Reads `log.csv` as written by [`train`].
 pub fn read_log(csv: &Path) -> anyhow::Result<Vec<LogRow>> {
-    let text =
-        std::fs::read_to_string(csv).with_context(|| format!("reading {}", csv.display()))?;
+    let text = std::fs::read_to_string(csv).with_context(|| format!("reading {}", csv.display()))?;
     let cell = |c: Option<&str>| c.and_then(|s| s.trim().parse::<f64>().ok());
     let mut rows = Vec::new();
     for line in text.lines().skip(1).filter(|l| !l.trim().is_empty()) {
         let mut it = line.split(',');
-        let step = it
-            .next()
-            .unwrap_or("")
-            .trim()
-            .parse::<usize>()
-            .with_context(|| format!("bad log row {line:?}"))?;
+        let step = it.next().unwrap_or("").trim().parse::<usize>().with_context(|| format!("bad log row {line:?}"))?;
         rows.push(LogRow {
             step,
             train_loss: cell(it.next()),
@@ -783,18 +666,8 @@ pub fn read_log(csv: &Path) -> anyhow::Result<Vec<LogRow>> {
 /// (no usable font), the curves are drawn without labels.
 pub fn plot_loss(csv: &Path, png: &Path) -> anyhow::Result<()> {
     let rows = read_log(csv)?;
-    let train: Vec<(f64, f64)> = rows
-        .iter()
-        .filter_map(|r| {
-            r.train_loss
-                .filter(|v| *v > 0.0)
-                .map(|v| (r.step as f64, v))
-        })
-        .collect();
-    let test: Vec<(f64, f64)> = rows
-        .iter()
-        .filter_map(|r| r.test_loss.filter(|v| *v > 0.0).map(|v| (r.step as f64, v)))
-        .collect();
+    let train: Vec<(f64, f64)> = rows.iter().filter_map(|r| r.train_loss.filter(|v| *v > 0.0).map(|v| (r.step as f64, v))).collect();
+    let test: Vec<(f64, f64)> = rows.iter().filter_map(|r| r.test_loss.filter(|v| *v > 0.0).map(|v| (r.step as f64, v))).collect();
     if train.is_empty() && test.is_empty() {
         bail!("{} has no loss values to plot", csv.display());
     }
@@ -804,12 +677,7 @@ pub fn plot_loss(csv: &Path, png: &Path) -> anyhow::Result<()> {
     Ok(())
 }
 
-fn draw_loss(
-    png: &Path,
-    train: &[(f64, f64)],
-    test: &[(f64, f64)],
-    text: bool,
-) -> anyhow::Result<()> {
+fn draw_loss(png: &Path, train: &[(f64, f64)], test: &[(f64, f64)], text: bool) -> anyhow::Result<()> {
     use plotters::prelude::*;
     let all = train.iter().chain(test);
     let (mut x_max, mut y_min, mut y_max) = (1.0f64, f64::INFINITY, 0.0f64);
@@ -824,52 +692,22 @@ fn draw_loss(
     let mut builder = ChartBuilder::on(&root);
     builder.margin(15);
     if text {
-        builder
-            .caption("training loss", ("sans-serif", 24))
-            .x_label_area_size(40)
-            .y_label_area_size(70);
+        builder.caption("training loss", ("sans-serif", 24)).x_label_area_size(40).y_label_area_size(70);
     }
-    let mut chart = builder
-        .build_cartesian_2d(0f64..x_max, (y_lo..y_hi).log_scale())
-        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    let mut chart = builder.build_cartesian_2d(0f64..x_max, (y_lo..y_hi).log_scale()).map_err(|e| anyhow::anyhow!("{e}"))?;
     if text {
-        chart
-            .configure_mesh()
-            .x_desc("step")
-            .y_desc("loss")
-            .draw()
-            .map_err(|e| anyhow::anyhow!("{e}"))?;
+        chart.configure_mesh().x_desc("step").y_desc("loss").draw().map_err(|e| anyhow::anyhow!("{e}"))?;
     } else {
-        chart
-            .configure_mesh()
-            .disable_x_mesh()
-            .disable_y_mesh()
-            .x_labels(0)
-            .y_labels(0)
-            .draw()
-            .map_err(|e| anyhow::anyhow!("{e}"))?;
+        chart.configure_mesh().disable_x_mesh().disable_y_mesh().x_labels(0).y_labels(0).draw().map_err(|e| anyhow::anyhow!("{e}"))?;
     }
-    let train_series = chart
-        .draw_series(LineSeries::new(train.iter().copied(), &BLUE))
-        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    let train_series = chart.draw_series(LineSeries::new(train.iter().copied(), &BLUE)).map_err(|e| anyhow::anyhow!("{e}"))?;
     if text {
-        train_series
-            .label("train")
-            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLUE));
+        train_series.label("train").legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLUE));
     }
-    let test_series = chart
-        .draw_series(LineSeries::new(test.iter().copied(), RED.stroke_width(2)))
-        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    let test_series = chart.draw_series(LineSeries::new(test.iter().copied(), RED.stroke_width(2))).map_err(|e| anyhow::anyhow!("{e}"))?;
     if text {
-        test_series
-            .label("test")
-            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], RED));
-        chart
-            .configure_series_labels()
-            .background_style(WHITE.mix(0.8))
-            .border_style(BLACK)
-            .draw()
-            .map_err(|e| anyhow::anyhow!("{e}"))?;
+        test_series.label("test").legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], RED));
+        chart.configure_series_labels().background_style(WHITE.mix(0.8)).border_style(BLACK).draw().map_err(|e| anyhow::anyhow!("{e}"))?;
     }
     root.present().map_err(|e| anyhow::anyhow!("{e}"))?;
     Ok(())

@@ -55,10 +55,7 @@ pub struct LogLine {
 #[derive(Clone, Debug, PartialEq)]
 pub enum Command {
     /// Run `input` again with `request`.
-    Rerun {
-        input: PathBuf,
-        request: DetailRequest,
-    },
+    Rerun { input: PathBuf, request: DetailRequest },
     /// Stop the daemon (cancelling a running job) and leave.
     Quit,
 }
@@ -136,10 +133,7 @@ impl App {
     pub fn set_jobs(&mut self, mut jobs: Vec<JobSnapshot>) {
         jobs.sort_by(|a, b| activity(b).total_cmp(&activity(a)).then(a.id.cmp(&b.id)));
         self.jobs = jobs;
-        if self.follow_newest
-            && self.focus == Focus::Jobs
-            && self.jobs.first().map(|j| j.id) != self.selected
-        {
+        if self.follow_newest && self.focus == Focus::Jobs && self.jobs.first().map(|j| j.id) != self.selected {
             self.selected = self.jobs.first().map(|j| j.id);
             self.key = 0;
         }
@@ -156,26 +150,15 @@ impl App {
     pub fn on_event(&mut self, event: &Event) {
         if let (EventKind::Progress { done, total }, Some(id)) = (&event.kind, event.job) {
             if let Some(j) = self.jobs.iter_mut().find(|j| j.id == id) {
-                j.progress = Some(StepProgress {
-                    done: *done,
-                    total: *total,
-                });
+                j.progress = Some(StepProgress { done: *done, total: *total });
             }
             return;
         }
-        let file = event
-            .file
-            .as_ref()
-            .map_or(String::new(), |f| f.display().to_string());
+        let file = event.file.as_ref().map_or(String::new(), |f| f.display().to_string());
         let (level, text) = match &event.kind {
-            EventKind::Ready { inputs, out, .. } => (
-                Level::Info,
-                format!(
-                    "watching {inputs} blocking file{} -> {}",
-                    plural(*inputs),
-                    out.display()
-                ),
-            ),
+            EventKind::Ready { inputs, out, .. } => {
+                (Level::Info, format!("watching {inputs} blocking file{} -> {}", plural(*inputs), out.display()))
+            }
             EventKind::Queued { reason } => {
                 let why = match reason {
                     QueueReason::Startup => "output missing or stale",
@@ -186,31 +169,15 @@ impl App {
             }
             EventKind::Started { label, .. } => (Level::Info, format!("{file} started ({label})")),
             EventKind::Progress { .. } => return,
-            EventKind::Done {
-                method,
-                duration_s,
-                keys,
-                ..
-            } => {
+            EventKind::Done { method, duration_s, keys, .. } => {
                 let shifted = keys.iter().filter(|k| k.shift_frames != 0).count();
-                (
-                    Level::Good,
-                    format!(
-                        "{file} done in {duration_s:.2} s ({method}): {} keys, {shifted} retimed",
-                        keys.len()
-                    ),
-                )
+                (Level::Good, format!("{file} done in {duration_s:.2} s ({method}): {} keys, {shifted} retimed", keys.len()))
             }
             EventKind::Failed { error, .. } => (Level::Error, format!("{file} failed: {error}")),
-            EventKind::Superseded { .. } => {
-                (Level::Warn, format!("{file} superseded by a newer save"))
-            }
+            EventKind::Superseded { .. } => (Level::Warn, format!("{file} superseded by a newer save")),
             EventKind::Unchanged { .. } => (Level::Info, format!("{file} unchanged")),
             EventKind::Cancelled { .. } => (Level::Warn, format!("{file} cancelled")),
-            EventKind::Removed => (
-                Level::Warn,
-                format!("{file} removed (its outputs are kept)"),
-            ),
+            EventKind::Removed => (Level::Warn, format!("{file} removed (its outputs are kept)")),
             EventKind::Warning { message } => (Level::Warn, format!("warning: {message}")),
             EventKind::Idle => (Level::Info, "idle: every output is up to date".to_string()),
             EventKind::Stopped => (Level::Info, "the daemon stopped".to_string()),
@@ -228,10 +195,7 @@ impl App {
             Action::Up => self.step(-1),
             Action::Down => self.step(1),
             Action::Open => {
-                let keys = self
-                    .selected_job()
-                    .and_then(|j| j.report.as_ref())
-                    .map_or(0, |r| r.keys.len());
+                let keys = self.selected_job().and_then(|j| j.report.as_ref()).map_or(0, |r| r.keys.len());
                 if keys > 0 {
                     self.follow_newest = false;
                     self.focus = Focus::Keys;
@@ -250,11 +214,7 @@ impl App {
             Action::ShowOutput => {
                 if let Some(j) = self.selected_job() {
                     let text = if j.output.is_file() {
-                        format!(
-                            "output: {} (report {})",
-                            j.output.display(),
-                            j.report_path.display()
-                        )
+                        format!("output: {} (report {})", j.output.display(), j.report_path.display())
                     } else {
                         format!("output (not written yet): {}", j.output.display())
                     };
@@ -277,18 +237,12 @@ impl App {
 
     /// Something is queued or running: the dashboard ticks to keep the gauge and clock moving.
     pub fn busy(&self) -> bool {
-        self.jobs.iter().any(|j| {
-            matches!(
-                j.state,
-                JobState::Running | JobState::Queued | JobState::Superseded
-            )
-        })
+        self.jobs.iter().any(|j| matches!(j.state, JobState::Running | JobState::Queued | JobState::Superseded))
     }
 
     /// The selected job.
     pub fn selected_job(&self) -> Option<&JobSnapshot> {
-        self.selected
-            .and_then(|id| self.jobs.iter().find(|j| j.id == id))
+        self.selected.and_then(|id| self.jobs.iter().find(|j| j.id == id))
     }
 
     /// Where the arrow keys go.
@@ -323,10 +277,7 @@ impl App {
 
     /// Why the selected job's motion cannot be shown.
     pub(crate) fn clip_error(&self) -> Option<&str> {
-        self.clip
-            .as_ref()
-            .and_then(|c| c.clip.as_ref().err())
-            .map(String::as_str)
+        self.clip.as_ref().and_then(|c| c.clip.as_ref().err()).map(String::as_str)
     }
 
     fn step(&mut self, by: i64) {
@@ -351,10 +302,7 @@ impl App {
     }
 
     fn clamp_key(&mut self) {
-        let n = self
-            .selected_job()
-            .and_then(|j| j.report.as_ref())
-            .map_or(0, |r| r.keys.len());
+        let n = self.selected_job().and_then(|j| j.report.as_ref()).map_or(0, |r| r.keys.len());
         self.key = self.key.min(n.saturating_sub(1));
         if n == 0 {
             self.focus = Focus::Jobs;
@@ -370,39 +318,24 @@ impl App {
             request.method = Some(m);
         }
         let method = request.method.or(j.method).unwrap_or_default();
-        let (input, text) = (
-            j.input.clone(),
-            format!("re-run of {} asked ({method})", j.file.display()),
-        );
+        let (input, text) = (j.input.clone(), format!("re-run of {} asked ({method})", j.file.display()));
         self.note(Level::Info, text);
         Some(Command::Rerun { input, request })
     }
 
     fn cycle_method(&mut self) {
         let Some(j) = self.selected_job() else { return };
-        let current = self
-            .rerun_method
-            .get(&j.id)
-            .copied()
-            .or(j.request.method)
-            .or(j.method)
-            .unwrap_or_default();
+        let current = self.rerun_method.get(&j.id).copied().or(j.request.method).or(j.method).unwrap_or_default();
         let i = Method::ALL.iter().position(|m| *m == current).unwrap_or(0);
         let next = Method::ALL[(i + 1) % Method::ALL.len()];
-        let (id, text) = (
-            j.id,
-            format!("next re-run of {}: {next} (r runs it)", j.file.display()),
-        );
+        let (id, text) = (j.id, format!("next re-run of {}: {next} (r runs it)", j.file.display()));
         self.rerun_method.insert(id, next);
         self.note(Level::Info, text);
     }
 
     fn edit_tolerance(&mut self, by: f32) {
         if self.focus != Focus::Keys {
-            self.note(
-                Level::Info,
-                "open the job (Enter) to edit a key's tolerance".to_string(),
-            );
+            self.note(Level::Info, "open the job (Enter) to edit a key's tolerance".to_string());
             return;
         }
         let Some(j) = self.selected_job() else { return };
@@ -414,18 +347,10 @@ impl App {
             Some(c) => c.key_tolerance(frame),
             None => key.tolerance,
         };
-        let old = self
-            .edits
-            .get(&id)
-            .and_then(|e| e.get(&frame))
-            .copied()
-            .unwrap_or(start);
+        let old = self.edits.get(&id).and_then(|e| e.get(&frame)).copied().unwrap_or(start);
         let new = ((old + by).clamp(0.0, 1.0) * 100.0).round() / 100.0;
         let sidecar = crate::detail::sidecar::Sidecar::path_for(&j.file);
-        let text = format!(
-            "key f{frame}: tolerance {old:.2} -> {new:.2} for its posed joints (s saves {})",
-            sidecar.display()
-        );
+        let text = format!("key f{frame}: tolerance {old:.2} -> {new:.2} for its posed joints (s saves {})", sidecar.display());
         self.edits.entry(id).or_default().insert(frame, new);
         self.note(Level::Info, text);
     }
@@ -433,10 +358,7 @@ impl App {
     fn save(&mut self) {
         let Some(j) = self.selected_job() else { return };
         let Some(edits) = self.edits.get(&j.id).filter(|e| !e.is_empty()) else {
-            self.note(
-                Level::Info,
-                "no tolerance edits to save (+/- on a key of the open job)".to_string(),
-            );
+            self.note(Level::Info, "no tolerance edits to save (+/- on a key of the open job)".to_string());
             return;
         };
         let list: Vec<(usize, f32)> = edits.iter().map(|(f, c)| (*f, *c)).collect();
@@ -446,14 +368,7 @@ impl App {
                 let what: Vec<String> = list.iter().map(|(f, c)| format!("f{f} {c:.2}")).collect();
                 let name = path.file_name().map_or(path.clone(), PathBuf::from);
                 self.edits.remove(&id);
-                self.note(
-                    Level::Good,
-                    format!(
-                        "saved {} (key tolerance {}): the daemon re-runs it",
-                        name.display(),
-                        what.join(", ")
-                    ),
-                );
+                self.note(Level::Good, format!("saved {} (key tolerance {}): the daemon re-runs it", name.display(), what.join(", ")));
             }
             Err(e) => self.note(Level::Error, format!("not saved: {e}")),
         }
@@ -472,10 +387,7 @@ impl App {
         let stamp = ClipStamp {
             job: j.id,
             output: j.output.clone(),
-            content_hash: j
-                .content_hash
-                .clone()
-                .or_else(|| j.report.as_ref().and_then(|r| r.content_hash.clone())),
+            content_hash: j.content_hash.clone().or_else(|| j.report.as_ref().and_then(|r| r.content_hash.clone())),
             finished_at: j.finished_at.map(f64::to_bits),
         };
         if self.clip.as_ref().is_some_and(|c| c.stamp == stamp) {
@@ -487,11 +399,7 @@ impl App {
 
     /// How long the event loop may sleep before the next draw (see `tui`).
     pub fn next_tick(&self) -> Duration {
-        let youngest = self
-            .jobs
-            .iter()
-            .map(|j| self.now - activity(j))
-            .fold(f64::INFINITY, f64::min);
+        let youngest = self.jobs.iter().map(|j| self.now - activity(j)).fold(f64::INFINITY, f64::min);
         crate::tui::tick_for(self.busy(), youngest)
     }
 
@@ -511,10 +419,7 @@ impl App {
 
 /// The latest time something happened to a job (Unix seconds; -inf if nothing did yet).
 pub fn activity(j: &JobSnapshot) -> f64 {
-    [j.changed_at, j.queued_at, j.started_at, j.finished_at]
-        .into_iter()
-        .flatten()
-        .fold(f64::NEG_INFINITY, f64::max)
+    [j.changed_at, j.queued_at, j.started_at, j.finished_at].into_iter().flatten().fold(f64::NEG_INFINITY, f64::max)
 }
 
 fn plural(n: usize) -> &'static str {

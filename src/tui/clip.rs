@@ -48,11 +48,7 @@ impl Clip {
             detailed_speed: joint_speed(&detailed),
             blocking: shot.canonical,
             detailed,
-            floor_cm: if floor_m.is_finite() {
-                floor_m * 100.0
-            } else {
-                0.0
-            },
+            floor_cm: if floor_m.is_finite() { floor_m * 100.0 } else { 0.0 },
             sidecar: shot.sidecar,
         })
     }
@@ -61,10 +57,7 @@ impl Clip {
     /// the sidecar's `tolerance.posed`, else the default.
     pub fn key_tolerance(&self, frame: usize) -> f32 {
         match &self.sidecar {
-            Some(s) => s
-                .key_override(frame)
-                .and_then(|k| k.tolerance)
-                .unwrap_or(s.tolerance.posed),
+            Some(s) => s.key_override(frame).and_then(|k| k.tolerance).unwrap_or(s.tolerance.posed),
             None => DEFAULT_POSED_TOLERANCE,
         }
     }
@@ -91,16 +84,7 @@ fn pose(m: &CanonicalMotion, frame: usize) -> Vec<Vec3> {
 /// `|| p(f+1) - p(f) || · fps`, m/s, for f = 0..N-1.
 pub fn joint_speed(m: &CanonicalMotion) -> Vec<f64> {
     let p: Vec<[Vec3; NUM_JOINTS]> = (0..m.len()).map(|f| m.world(f).1).collect();
-    p.windows(2)
-        .map(|w| {
-            (0..NUM_JOINTS)
-                .map(|j| norm(sub(w[1][j], w[0][j])))
-                .sum::<f64>()
-                / NUM_JOINTS as f64
-                * m.fps
-                / 100.0
-        })
-        .collect()
+    p.windows(2).map(|w| (0..NUM_JOINTS).map(|j| norm(sub(w[1][j], w[0][j]))).sum::<f64>() / NUM_JOINTS as f64 * m.fps / 100.0).collect()
 }
 
 /// `m` with every frame between two keys replaced by the keys' interpolation (slerp of each
@@ -127,11 +111,7 @@ pub fn interpolate(m: &CanonicalMotion, keys: &[usize]) -> CanonicalMotion {
             out.rot[f][j] = slerp_mat(&m.rot[a][j], &m.rot[b][j], t);
         }
         let (p, q) = (m.root[a], m.root[b]);
-        out.root[f] = [
-            p[0] + t * (q[0] - p[0]),
-            p[1] + t * (q[1] - p[1]),
-            p[2] + t * (q[2] - p[2]),
-        ];
+        out.root[f] = [p[0] + t * (q[0] - p[0]), p[1] + t * (q[1] - p[1]), p[2] + t * (q[2] - p[2])];
     }
     out
 }

@@ -37,61 +37,17 @@ pub struct Binding {
 
 /// Every binding, in the help page's order.
 pub const BINDINGS: [Binding; 11] = [
-    Binding {
-        keys: "↑↓/jk",
-        short: "select",
-        what: "select a job, or a key of the open job",
-    },
-    Binding {
-        keys: "Enter",
-        short: "open",
-        what: "open the job: its keys become selectable",
-    },
-    Binding {
-        keys: "Esc",
-        short: "back",
-        what: "back to the job list (or close this page)",
-    },
-    Binding {
-        keys: "r",
-        short: "re-run",
-        what: "run the job again (with the method chosen by m)",
-    },
-    Binding {
-        keys: "m",
-        short: "method",
-        what: "cycle the method for the next re-run",
-    },
-    Binding {
-        keys: "+/-",
-        short: "tolerance",
-        what: "raise / lower the selected key's tolerance by 0.05",
-    },
-    Binding {
-        keys: "s",
-        short: "save",
-        what: "save the tolerance edits into the sidecar (the daemon re-runs it)",
-    },
-    Binding {
-        keys: "o",
-        short: "output",
-        what: "print the job's output path in the log",
-    },
-    Binding {
-        keys: "?",
-        short: "help",
-        what: "show or hide this page",
-    },
-    Binding {
-        keys: "q",
-        short: "quit",
-        what: "quit (cancels a running job)",
-    },
-    Binding {
-        keys: "Ctrl-C",
-        short: "quit",
-        what: "quit",
-    },
+    Binding { keys: "↑↓/jk", short: "select", what: "select a job, or a key of the open job" },
+    Binding { keys: "Enter", short: "open", what: "open the job: its keys become selectable" },
+    Binding { keys: "Esc", short: "back", what: "back to the job list (or close this page)" },
+    Binding { keys: "r", short: "re-run", what: "run the job again (with the method chosen by m)" },
+    Binding { keys: "m", short: "method", what: "cycle the method for the next re-run" },
+    Binding { keys: "+/-", short: "tolerance", what: "raise / lower the selected key's tolerance by 0.05" },
+    Binding { keys: "s", short: "save", what: "save the tolerance edits into the sidecar (the daemon re-runs it)" },
+    Binding { keys: "o", short: "output", what: "print the job's output path in the log" },
+    Binding { keys: "?", short: "help", what: "show or hide this page" },
+    Binding { keys: "q", short: "quit", what: "quit (cancels a running job)" },
+    Binding { keys: "Ctrl-C", short: "quit", what: "quit" },
 ];
 
 /// The action of a key press, if it has one (releases and repeats of other kinds are ignored).

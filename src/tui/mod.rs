@@ -124,9 +124,7 @@ pub fn run(daemon: &Daemon, events: Receiver<Event>) -> Result<()> {
 
 /// Unix seconds.
 fn now() -> f64 {
-    SystemTime::now()
-        .duration_since(UNIX_EPOCH)
-        .map_or(0.0, |d| d.as_secs_f64())
+    SystemTime::now().duration_since(UNIX_EPOCH).map_or(0.0, |d| d.as_secs_f64())
 }
 
 /// How long the loop may sleep: see the module doc.

@@ -24,28 +24,16 @@ impl Reference {
         let Ok(json) = serde_json::from_str::<Value>(text) else {
             return Reference::default();
         };
-        let row = ["reference", "real", "real_clips"]
-            .iter()
-            .find_map(|k| json.get(k).filter(|v| v.is_object()))
-            .or_else(|| {
-                json.get("rows")?.as_array()?.iter().find(|r| {
-                    let m = r
-                        .get("method")
-                        .and_then(Value::as_str)
-                        .unwrap_or("")
-                        .to_ascii_lowercase();
-                    m.contains("real") || m.contains("reference") || m.contains("mocap")
-                })
-            });
+        let row = ["reference", "real", "real_clips"].iter().find_map(|k| json.get(k).filter(|v| v.is_object())).or_else(|| {
+            json.get("rows")?.as_array()?.iter().find(|r| {
+                let m = r.get("method").and_then(Value::as_str).unwrap_or("").to_ascii_lowercase();
+                m.contains("real") || m.contains("reference") || m.contains("mocap")
+            })
+        });
         let Some(row) = row else {
             return Reference::default();
         };
-        let number = |names: &[&str]| {
-            names
-                .iter()
-                .find_map(|n| row.get(n).and_then(Value::as_f64))
-                .filter(|v| v.is_finite())
-        };
+        let number = |names: &[&str]| names.iter().find_map(|n| row.get(n).and_then(Value::as_f64)).filter(|v| v.is_finite());
         Reference {
             foot_skate: number(&["footskate", "foot_skate", "FootSkate"]),
             jitter: number(&["jitter", "Jitter"]),

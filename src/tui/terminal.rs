@@ -8,9 +8,7 @@ use std::sync::Once;
 
 use crossterm::cursor::Show;
 use crossterm::execute;
-use crossterm::terminal::{
-    disable_raw_mode, enable_raw_mode, EnterAlternateScreen, LeaveAlternateScreen,
-};
+use crossterm::terminal::{disable_raw_mode, enable_raw_mode, EnterAlternateScreen, LeaveAlternateScreen};
 use ratatui::backend::CrosstermBackend;
 use ratatui::Terminal;
 
@@ -36,9 +34,7 @@ pub fn enter() -> io::Result<Session> {
     });
     enable_raw_mode()?;
     ACTIVE.store(true, Ordering::SeqCst);
-    match execute!(io::stdout(), EnterAlternateScreen)
-        .and_then(|_| Terminal::new(CrosstermBackend::new(io::stdout())))
-    {
+    match execute!(io::stdout(), EnterAlternateScreen).and_then(|_| Terminal::new(CrosstermBackend::new(io::stdout()))) {
         Ok(terminal) => Ok(Session { terminal }),
         Err(e) => {
             ACTIVE.store(false, Ordering::SeqCst);

@@ -55,10 +55,7 @@ impl WatchConfig {
             return Err(format!("worker count must be in 1..=64, got {}", self.jobs));
         }
         if self.quiet_ms > 60_000 {
-            return Err(format!(
-                "quiet period must be at most 60000 ms, got {}",
-                self.quiet_ms
-            ));
+            return Err(format!("quiet period must be at most 60000 ms, got {}", self.quiet_ms));
         }
         self.request.validate().map_err(|e| e.to_string())
     }
@@ -70,29 +67,21 @@ impl WatchConfig {
 
     /// The output folder as given (not yet created or canonical).
     pub fn out_dir(&self) -> PathBuf {
-        self.out
-            .clone()
-            .unwrap_or_else(|| self.dir.join(DEFAULT_OUT_DIR))
+        self.out.clone().unwrap_or_else(|| self.dir.join(DEFAULT_OUT_DIR))
     }
 
     /// Canonical watched and output folders; creates the output folder. Refuses an output folder
     /// that is the watched folder or holds it.
     pub(crate) fn roots(&self) -> Result<Roots, String> {
-        let dir = std::fs::canonicalize(&self.dir)
-            .map_err(|e| format!("{}: cannot watch: {e}", self.dir.display()))?;
+        let dir = std::fs::canonicalize(&self.dir).map_err(|e| format!("{}: cannot watch: {e}", self.dir.display()))?;
         if !dir.is_dir() {
             return Err(format!("{}: not a folder", self.dir.display()));
         }
         let out = self.out_dir();
-        std::fs::create_dir_all(&out)
-            .map_err(|e| format!("{}: cannot create: {e}", out.display()))?;
+        std::fs::create_dir_all(&out).map_err(|e| format!("{}: cannot create: {e}", out.display()))?;
         let out = std::fs::canonicalize(&out).map_err(|e| format!("{}: {e}", out.display()))?;
         if dir.starts_with(&out) {
-            return Err(format!(
-                "output folder {} holds the watched folder {}",
-                out.display(),
-                dir.display()
-            ));
+            return Err(format!("output folder {} holds the watched folder {}", out.display(), dir.display()));
         }
         Ok(Roots { dir, out })
     }

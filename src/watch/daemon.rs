@@ -20,13 +20,8 @@ use notify::{RecommendedWatcher, RecursiveMode, Watcher};
 use crate::detail::{DetailError, DetailRequest};
 use crate::model::Prior;
 use crate::watch::config::{Roots, WatchConfig};
-use crate::watch::job::{
-    now_unix, Event, EventKind, JobError, JobId, JobSnapshot, JobState, KeyRetiming, QueueReason,
-    StepProgress,
-};
-use crate::watch::output::{
-    self, content_hash, error_path, output_for, LockFailure, OutputLock, Recorded,
-};
+use crate::watch::job::{now_unix, Event, EventKind, JobError, JobId, JobSnapshot, JobState, KeyRetiming, QueueReason, StepProgress};
+use crate::watch::output::{self, content_hash, error_path, output_for, LockFailure, OutputLock, Recorded};
 use crate::watch::scan::{self, input_key, sidecar_of, Settler, Stamps};
 use crate::watch::worker::{self, Outcome, Task, WorkerMsg};
 
@@ -38,23 +33,13 @@ pub enum WatchError {
     Config(String),
     /// Another live daemon owns the output folder.
     #[error("{} is in use by another watch daemon (pid {}, lock file {})", out.display(), pid.map_or("unknown".to_string(), |p| p.to_string()), lock.display())]
-    Locked {
-        out: PathBuf,
-        lock: PathBuf,
-        pid: Option<u32>,
-    },
+    Locked { out: PathBuf, lock: PathBuf, pid: Option<u32> },
     #[error("{}: cannot lock: {source}", path.display())]
-    Lock {
-        path: PathBuf,
-        source: std::io::Error,
-    },
+    Lock { path: PathBuf, source: std::io::Error },
     #[error("loading the model: {0:#}")]
     Model(anyhow::Error),
     #[error("{}: cannot watch: {source}", path.display())]
-    Watch {
-        path: PathBuf,
-        source: notify::Error,
-    },
+    Watch { path: PathBuf, source: notify::Error },
     /// A re-run named a file that is no input of the watched folder.
     #[error("{}: not a blocking file of {}", path.display(), dir.display())]
     NotAnInput { path: PathBuf, dir: PathBuf },
@@ -76,10 +61,7 @@ pub(crate) enum Msg {
 }
 
 pub(crate) enum Command {
-    Rerun {
-        key: PathBuf,
-        request: DetailRequest,
-    },
+    Rerun { key: PathBuf, request: DetailRequest },
     Shutdown,
 }
 
@@ -106,13 +88,9 @@ impl Control {
     /// if nothing changed; the job keeps `request` for its later saves. `path`: absolute, or
     /// relative to the watched folder; a sidecar stands for its BVH.
     pub fn rerun(&self, path: &Path, request: DetailRequest) -> Result<(), WatchError> {
-        request
-            .validate()
-            .map_err(|e| WatchError::Request(Box::new(e)))?;
+        request.validate().map_err(|e| WatchError::Request(Box::new(e)))?;
         let key = self.resolve(path)?;
-        self.tx
-            .send(Msg::Cmd(Command::Rerun { key, request }))
-            .map_err(|_| WatchError::Stopped)
+        self.tx.send(Msg::Cmd(Command::Rerun { key, request })).map_err(|_| WatchError::Stopped)
     }
 
     /// Asks the daemon to stop: running jobs are cancelled, queued ones dropped. Returns at once.
@@ -121,23 +99,11 @@ impl Control {
     }
 
     fn resolve(&self, path: &Path) -> Result<PathBuf, WatchError> {
-        let abs = if path.is_absolute() {
-            path.to_path_buf()
-        } else {
-            self.roots.dir.join(path)
-        };
-        let not_input = || WatchError::NotAnInput {
-            path: path.to_path_buf(),
-            dir: self.roots.dir.clone(),
-        };
-        let parent = abs
-            .parent()
-            .and_then(|p| std::fs::canonicalize(p).ok())
-            .ok_or_else(not_input)?;
+        let abs = if path.is_absolute() { path.to_path_buf() } else { self.roots.dir.join(path) };
+        let not_input = || WatchError::NotAnInput { path: path.to_path_buf(), dir: self.roots.dir.clone() };
+        let parent = abs.parent().and_then(|p| std::fs::canonicalize(p).ok()).ok_or_else(not_input)?;
         let abs = parent.join(abs.file_name().ok_or_else(not_input)?);
-        input_key(&self.roots, &abs)
-            .filter(|k| k.exists())
-            .ok_or_else(not_input)
+        input_key(&self.roots, &abs).filter(|k| k.exists()).ok_or_else(not_input)
     }
 }
 
@@ -160,19 +126,11 @@ impl Daemon {
         let roots = config.roots().map_err(WatchError::Config)?;
         let lock_path = roots.out.join(output::LOCK_FILE);
         let lock = OutputLock::acquire(&roots.out).map_err(|e| match e {
-            LockFailure::Held(pid) => WatchError::Locked {
-                out: roots.out.clone(),
-                lock: lock_path.clone(),
-                pid,
-            },
-            LockFailure::Io(source) => WatchError::Lock {
-                path: lock_path.clone(),
-                source,
-            },
+            LockFailure::Held(pid) => WatchError::Locked { out: roots.out.clone(), lock: lock_path.clone(), pid },
+            LockFailure::Io(source) => WatchError::Lock { path: lock_path.clone(), source },
         })?;
         output::clean_stale_temps(&roots.out);
-        let prior =
-            Arc::new(Prior::load_or_default(config.model.as_deref()).map_err(WatchError::Model)?);
+        let prior = Arc::new(Prior::load_or_default(config.model.as_deref()).map_err(WatchError::Model)?);
         let fingerprint = prior.fingerprint();
         let model_source = prior.source.clone();
 
@@ -185,20 +143,10 @@ impl Daemon {
             let mut w = notify::recommended_watcher(move |res| {
                 let _ = fs_tx.send(Msg::Fs(res));
             })
-            .map_err(|source| WatchError::Watch {
-                path: roots.dir.clone(),
-                source,
-            })?;
+            .map_err(|source| WatchError::Watch { path: roots.dir.clone(), source })?;
             for (dir, recursive) in scan::watch_plan(&roots) {
-                let mode = if recursive {
-                    RecursiveMode::Recursive
-                } else {
-                    RecursiveMode::NonRecursive
-                };
-                w.watch(&dir, mode).map_err(|source| WatchError::Watch {
-                    path: dir.clone(),
-                    source,
-                })?;
+                let mode = if recursive { RecursiveMode::Recursive } else { RecursiveMode::NonRecursive };
+                w.watch(&dir, mode).map_err(|source| WatchError::Watch { path: dir.clone(), source })?;
                 if !recursive {
                     flat_watched.insert(dir);
                 }
@@ -220,10 +168,7 @@ impl Daemon {
         }
 
         let (event_tx, event_rx) = mpsc::channel();
-        let shared = Arc::new(Shared {
-            jobs: Mutex::new(BTreeMap::new()),
-            subscribers: Mutex::new(vec![event_tx]),
-        });
+        let shared = Arc::new(Shared { jobs: Mutex::new(BTreeMap::new()), subscribers: Mutex::new(vec![event_tx]) });
         let roots = Arc::new(roots);
         let coordinator = Coordinator {
             roots: (*roots).clone(),
@@ -279,10 +224,7 @@ impl Daemon {
 
     /// The job of `file` (absolute, or relative to the watched folder).
     pub fn job(&self, file: &Path) -> Option<JobSnapshot> {
-        lock(&self.shared.jobs)
-            .values()
-            .find(|j| j.file == file || j.input == file)
-            .cloned()
+        lock(&self.shared.jobs).values().find(|j| j.file == file || j.input == file).cloned()
     }
 
     /// A handle for commands from other threads.
@@ -406,25 +348,14 @@ impl Coordinator {
             self.settler.touch_existing(key, now);
             self.startup.insert(key.clone());
         }
-        self.broadcast(Event::daemon(EventKind::Ready {
-            inputs: found.len(),
-            out: self.roots.out.clone(),
-            pid: std::process::id(),
-        }));
+        self.broadcast(Event::daemon(EventKind::Ready { inputs: found.len(), out: self.roots.out.clone(), pid: std::process::id() }));
         loop {
             if self.stopping && self.running_count() == 0 {
                 break;
             }
-            let deadline = if self.stopping {
-                None
-            } else {
-                self.settler.next_deadline()
-            };
+            let deadline = if self.stopping { None } else { self.settler.next_deadline() };
             let msg = match deadline {
-                Some(d) => match self
-                    .rx
-                    .recv_timeout(d.saturating_duration_since(Instant::now()))
-                {
+                Some(d) => match self.rx.recv_timeout(d.saturating_duration_since(Instant::now())) {
                     Ok(m) => Some(m),
                     Err(RecvTimeoutError::Timeout) => None,
                     Err(RecvTimeoutError::Disconnected) => break,
@@ -476,12 +407,7 @@ impl Coordinator {
                 self.snap(id, |s| s.request = request);
                 self.settler.touch_existing(&key, Instant::now());
             }
-            Msg::Worker(WorkerMsg::Started {
-                job,
-                run,
-                method,
-                label,
-            }) => {
+            Msg::Worker(WorkerMsg::Started { job, run, method, label }) => {
                 if self.is_current(job, run) {
                     self.snap(job, |s| {
                         s.method = Some(method);
@@ -490,24 +416,15 @@ impl Coordinator {
                     self.emit(job, EventKind::Started { run, method, label });
                 }
             }
-            Msg::Worker(WorkerMsg::Progress {
-                job,
-                run,
-                done,
-                total,
-            }) => {
+            Msg::Worker(WorkerMsg::Progress { job, run, done, total }) => {
                 if self.is_current(job, run) {
                     self.snap(job, |s| s.progress = Some(StepProgress { done, total }));
                     self.emit(job, EventKind::Progress { done, total });
                 }
             }
-            Msg::Worker(WorkerMsg::Finished {
-                worker,
-                job,
-                run,
-                outcome,
-                duration_s,
-            }) => self.finished(worker, job, run, outcome, duration_s),
+            Msg::Worker(WorkerMsg::Finished { worker, job, run, outcome, duration_s }) => {
+                self.finished(worker, job, run, outcome, duration_s)
+            }
         }
     }
 
@@ -526,8 +443,7 @@ impl Coordinator {
             return;
         }
         // Opening and reading (ours included) change nothing.
-        if matches!(ev.kind, notify::EventKind::Access(a) if a != AccessKind::Close(AccessMode::Write))
-        {
+        if matches!(ev.kind, notify::EventKind::Access(a) if a != AccessKind::Close(AccessMode::Write)) {
             return;
         }
         for path in &ev.paths {
@@ -544,9 +460,7 @@ impl Coordinator {
             ) && path.is_dir()
             {
                 // A folder created or moved in: its files may predate any watch on it.
-                if path.parent().is_some_and(|p| self.flat_watched.contains(p))
-                    && scan::needs_own_watch(&self.roots, path)
-                {
+                if path.parent().is_some_and(|p| self.flat_watched.contains(p)) && scan::needs_own_watch(&self.roots, path) {
                     if let Some(w) = self.watcher.as_mut() {
                         if let Err(e) = w.watch(path, RecursiveMode::Recursive) {
                             self.warn(format!("{}: cannot watch: {e}", path.display()));
@@ -558,12 +472,7 @@ impl Coordinator {
                 }
             } else if !path.exists() {
                 // A folder deleted or moved away: its inputs are gone too.
-                let gone: Vec<PathBuf> = self
-                    .by_key
-                    .keys()
-                    .filter(|k| k.starts_with(path))
-                    .cloned()
-                    .collect();
+                let gone: Vec<PathBuf> = self.by_key.keys().filter(|k| k.starts_with(path)).cloned().collect();
                 for key in gone {
                     self.changed(&key, now);
                 }
@@ -601,62 +510,35 @@ impl Coordinator {
         }
         let job = self.jobs.get_mut(&id).expect("job exists");
         let forced = job.force.take();
-        let reason = forced.unwrap_or(if startup {
-            QueueReason::Startup
-        } else {
-            QueueReason::Changed
-        });
+        let reason = forced.unwrap_or(if startup { QueueReason::Startup } else { QueueReason::Changed });
         if !bvh_stamp.regular {
             return self.fail_now(id, JobError::about(key, "not a regular file"));
         }
         let bvh = match std::fs::read(key) {
             Ok(b) => b,
-            Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
-                return self.settler.touch(key, Instant::now())
-            }
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => return self.settler.touch(key, Instant::now()),
             Err(e) => return self.fail_now(id, JobError::about(key, format!("cannot read: {e}"))),
         };
         let sidecar_path = sidecar_of(key);
         let sidecar = match stamps.sidecar {
             None => None,
-            Some(s) if !s.regular => {
-                return self.fail_now(id, JobError::about(&sidecar_path, "not a regular file"))
-            }
+            Some(s) if !s.regular => return self.fail_now(id, JobError::about(&sidecar_path, "not a regular file")),
             Some(_) => match std::fs::read(&sidecar_path) {
                 Ok(b) => Some(b),
                 Err(e) if e.kind() == std::io::ErrorKind::NotFound => None,
-                Err(e) => {
-                    return self.fail_now(
-                        id,
-                        JobError::about(&sidecar_path, format!("cannot read sidecar: {e}")),
-                    )
-                }
+                Err(e) => return self.fail_now(id, JobError::about(&sidecar_path, format!("cannot read sidecar: {e}"))),
             },
         };
         let request = &self.jobs[&id].request;
         let hash = content_hash(&bvh, sidecar.as_deref(), &self.fingerprint, request);
-        self.offer(
-            id,
-            Content {
-                bvh,
-                sidecar,
-                hash,
-                stamps,
-                reason,
-                force: forced.is_some(),
-            },
-        );
+        self.offer(id, Content { bvh, sidecar, hash, stamps, reason, force: forced.is_some() });
     }
 
     /// New content for job `id`: nothing to do, unchanged, queued, or superseding the run in flight.
     fn offer(&mut self, id: JobId, content: Content) {
         let job = self.jobs.get_mut(&id).expect("job exists");
         if !content.force {
-            if job
-                .running
-                .as_ref()
-                .is_some_and(|r| !r.superseded && r.hash == content.hash)
-            {
+            if job.running.as_ref().is_some_and(|r| !r.superseded && r.hash == content.hash) {
                 job.pending = None; // the run in flight is of this very content
                 return;
             }
@@ -712,11 +594,7 @@ impl Coordinator {
             return true;
         }
         if job.recorded.failed_hash() == Some(hash) {
-            let (error, _) = job
-                .recorded
-                .error
-                .clone()
-                .expect("failed hash has an error");
+            let (error, _) = job.recorded.error.clone().expect("failed hash has an error");
             let error_file = error_path(&job.output);
             self.snap(id, |s| {
                 s.state = JobState::Failed;
@@ -763,13 +641,8 @@ impl Coordinator {
             job.runs += 1;
             let run = job.runs;
             let cancel = Arc::new(AtomicBool::new(false));
-            job.running = Some(Running {
-                run,
-                hash: content.hash.clone(),
-                stamps: content.stamps,
-                cancel: cancel.clone(),
-                superseded: false,
-            });
+            job.running =
+                Some(Running { run, hash: content.hash.clone(), stamps: content.stamps, cancel: cancel.clone(), superseded: false });
             let task = Task {
                 job: id,
                 run,
@@ -977,10 +850,7 @@ impl Coordinator {
     }
 
     fn is_current(&self, id: JobId, run: u32) -> bool {
-        self.jobs
-            .get(&id)
-            .and_then(|j| j.running.as_ref())
-            .is_some_and(|r| r.run == run && !r.superseded)
+        self.jobs.get(&id).and_then(|j| j.running.as_ref()).is_some_and(|r| r.run == run && !r.superseded)
     }
 
     fn running_count(&self) -> usize {
@@ -999,12 +869,7 @@ impl Coordinator {
 
     fn emit(&self, id: JobId, kind: EventKind) {
         let file = self.jobs.get(&id).map(|j| j.rel.clone());
-        self.broadcast(Event {
-            kind,
-            job: Some(id),
-            file,
-            t: now_unix(),
-        });
+        self.broadcast(Event { kind, job: Some(id), file, t: now_unix() });
     }
 
     fn warn(&self, message: String) {

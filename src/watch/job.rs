@@ -41,10 +41,7 @@ impl JobState {
 
     /// Finished one way or another (nothing queued or running for it).
     pub fn is_final(self) -> bool {
-        matches!(
-            self,
-            JobState::Done | JobState::Unchanged | JobState::Failed | JobState::Cancelled
-        )
+        matches!(self, JobState::Done | JobState::Unchanged | JobState::Failed | JobState::Cancelled)
     }
 }
 
@@ -75,20 +72,12 @@ impl JobError {
             Some(f) => strip_location(&text, f),
             None => text,
         };
-        JobError {
-            file,
-            line: e.line(),
-            message,
-        }
+        JobError { file, line: e.line(), message }
     }
 
     /// An error about `file` with no line (unreadable, not a regular file).
     pub fn about(file: &Path, message: impl Into<String>) -> JobError {
-        JobError {
-            file: Some(file.to_path_buf()),
-            line: None,
-            message: message.into(),
-        }
+        JobError { file: Some(file.to_path_buf()), line: None, message: message.into() }
     }
 }
 
@@ -295,28 +284,18 @@ pub enum EventKind {
 impl Event {
     /// A daemon event (no job), now.
     pub(crate) fn daemon(kind: EventKind) -> Event {
-        Event {
-            kind,
-            job: None,
-            file: None,
-            t: now_unix(),
-        }
+        Event { kind, job: None, file: None, t: now_unix() }
     }
 
     /// One JSON object on one line.
     pub fn to_json_line(&self) -> String {
-        serde_json::to_string(self).unwrap_or_else(|e| {
-            format!("{{\"event\":\"warning\",\"message\":\"unserialisable event: {e}\"}}")
-        })
+        serde_json::to_string(self).unwrap_or_else(|e| format!("{{\"event\":\"warning\",\"message\":\"unserialisable event: {e}\"}}"))
     }
 }
 
 /// Seconds since the Unix epoch.
 pub(crate) fn now_unix() -> f64 {
-    SystemTime::now()
-        .duration_since(UNIX_EPOCH)
-        .map(|d| d.as_secs_f64())
-        .unwrap_or(0.0)
+    SystemTime::now().duration_since(UNIX_EPOCH).map(|d| d.as_secs_f64()).unwrap_or(0.0)
 }
 
 #[cfg(test)]
@@ -328,37 +307,18 @@ mod tests {
         let f = Path::new("/a/b.bvh");
         assert_eq!(strip_location("/a/b.bvh:12:3: bad value", f), "bad value");
         assert_eq!(strip_location("/a/b.bvh:12: bad", f), "bad");
-        assert_eq!(
-            strip_location("/a/b.bvh: cannot read: denied", f),
-            "cannot read: denied"
-        );
+        assert_eq!(strip_location("/a/b.bvh: cannot read: denied", f), "cannot read: denied");
         assert_eq!(strip_location("other: x", f), "other: x");
     }
 
     #[test]
     fn events_are_flat_json_lines_and_read_back() {
-        let e = Event {
-            kind: EventKind::Progress { done: 3, total: 50 },
-            job: Some(2),
-            file: Some("k.bvh".into()),
-            t: 1.5,
-        };
+        let e = Event { kind: EventKind::Progress { done: 3, total: 50 }, job: Some(2), file: Some("k.bvh".into()), t: 1.5 };
         let line = e.to_json_line();
-        assert_eq!(
-            line,
-            r#"{"event":"progress","done":3,"total":50,"job":2,"file":"k.bvh","t":1.5}"#
-        );
+        assert_eq!(line, r#"{"event":"progress","done":3,"total":50,"job":2,"file":"k.bvh","t":1.5}"#);
         assert_eq!(serde_json::from_str::<Event>(&line).unwrap(), e);
-        let idle = Event {
-            kind: EventKind::Idle,
-            job: None,
-            file: None,
-            t: 2.0,
-        };
+        let idle = Event { kind: EventKind::Idle, job: None, file: None, t: 2.0 };
         assert_eq!(idle.to_json_line(), r#"{"event":"idle","t":2.0}"#);
-        assert_eq!(
-            serde_json::from_str::<Event>(&idle.to_json_line()).unwrap(),
-            idle
-        );
+        assert_eq!(serde_json::from_str::<Event>(&idle.to_json_line()).unwrap(), idle);
     }
 }

@@ -33,8 +33,5 @@ mod worker;
 
 pub use config::{WatchConfig, DEFAULT_OUT_DIR, DEFAULT_QUIET_MS};
 pub use daemon::{Control, Daemon, WatchError};
-pub use job::{
-    Event, EventKind, JobError, JobId, JobSnapshot, JobState, KeyRetiming, QueueReason,
-    StepProgress,
-};
+pub use job::{Event, EventKind, JobError, JobId, JobSnapshot, JobState, KeyRetiming, QueueReason, StepProgress};
 pub use output::{content_hash, error_path, LOCK_FILE};

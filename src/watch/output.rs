@@ -26,12 +26,7 @@ const HASH_SCHEME: &str = "unblock-watch-hash-1";
 /// The hash recorded in a report's `content_hash`: 128-bit FNV-1a over the BVH bytes, the
 /// sidecar bytes (or their absence), the model fingerprint and the overrides, each
 /// length-prefixed. Hex, 32 digits.
-pub fn content_hash(
-    bvh: &[u8],
-    sidecar: Option<&[u8]>,
-    model_fingerprint: &str,
-    request: &DetailRequest,
-) -> String {
+pub fn content_hash(bvh: &[u8], sidecar: Option<&[u8]>, model_fingerprint: &str, request: &DetailRequest) -> String {
     const OFFSET: u128 = 0x6c62272e07bb014262b821756295c58d;
     const PRIME: u128 = 0x0000000001000000000000000000013b;
     let mut h = OFFSET;
@@ -51,9 +46,7 @@ pub fn content_hash(
         None => eat(b"no sidecar"),
     }
     eat(model_fingerprint.as_bytes());
-    eat(serde_json::to_string(request)
-        .unwrap_or_default()
-        .as_bytes());
+    eat(serde_json::to_string(request).unwrap_or_default().as_bytes());
     format!("{h:032x}")
 }
 
@@ -80,13 +73,9 @@ pub(crate) struct Recorded {
 impl Recorded {
     /// Reads the report and error file of `output`; unreadable ones count as absent.
     pub fn read(output: &Path) -> Recorded {
-        let report = std::fs::read(report_path(output))
-            .ok()
-            .and_then(|b| serde_json::from_slice::<Report>(&b).ok());
+        let report = std::fs::read(report_path(output)).ok().and_then(|b| serde_json::from_slice::<Report>(&b).ok());
         let report = report.filter(|_| output.is_file());
-        let error = std::fs::read_to_string(error_path(output))
-            .ok()
-            .map(|t| parse_error_file(&t));
+        let error = std::fs::read_to_string(error_path(output)).ok().map(|t| parse_error_file(&t));
         Recorded { report, error }
     }
 
@@ -119,11 +108,7 @@ pub(crate) fn write_error(path: &Path, error: &JobError, hash: Option<&str>) -> 
 }
 
 fn parse_error_file(text: &str) -> (JobError, Option<String>) {
-    let mut e = JobError {
-        file: None,
-        line: None,
-        message: text.lines().next().unwrap_or_default().to_string(),
-    };
+    let mut e = JobError { file: None, line: None, message: text.lines().next().unwrap_or_default().to_string() };
     let mut hash = None;
     for line in text.lines().skip(1) {
         if let Some((k, v)) = line.split_once(": ") {
@@ -142,9 +127,7 @@ fn parse_error_file(text: &str) -> (JobError, Option<String>) {
 /// Removes `path` if it exists.
 pub(crate) fn remove_if_present(path: &Path) -> Result<()> {
     match std::fs::remove_file(path) {
-        Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
-            Err(e).with_context(|| format!("removing {}", path.display()))
-        }
+        Err(e) if e.kind() != std::io::ErrorKind::NotFound => Err(e).with_context(|| format!("removing {}", path.display())),
         _ => Ok(()),
     }
 }
@@ -168,13 +151,8 @@ impl OutputLock {
     /// not by rename: a renamed-in file would be a new, unlocked inode.
     pub fn acquire(out: &Path) -> Result<OutputLock, LockFailure> {
         let path = out.join(LOCK_FILE);
-        let mut file = std::fs::OpenOptions::new()
-            .read(true)
-            .write(true)
-            .create(true)
-            .truncate(false)
-            .open(&path)
-            .map_err(LockFailure::Io)?;
+        let mut file =
+            std::fs::OpenOptions::new().read(true).write(true).create(true).truncate(false).open(&path).map_err(LockFailure::Io)?;
         if !FileExt::try_lock_exclusive(&file).map_err(LockFailure::Io)? {
             // The holder truncates then writes its pid: give it a moment if we caught it between.
             for _ in 0..20 {
@@ -190,8 +168,7 @@ impl OutputLock {
         }
         file.set_len(0).map_err(LockFailure::Io)?;
         file.rewind().map_err(LockFailure::Io)?;
-        file.write_all(format!("{}\n", std::process::id()).as_bytes())
-            .map_err(LockFailure::Io)?;
+        file.write_all(format!("{}\n", std::process::id()).as_bytes()).map_err(LockFailure::Io)?;
         file.flush().map_err(LockFailure::Io)?;
         Ok(OutputLock { _file: file })
     }
@@ -211,14 +188,8 @@ pub(crate) fn clean_stale_temps(out: &Path) {
         let name = entry.file_name().to_string_lossy().into_owned();
         if kind.is_dir() {
             clean_stale_temps(&path);
-        } else if let Some(pid) = name
-            .strip_prefix(".unblock-")
-            .and_then(|r| r.strip_suffix(".tmp"))
-            .and_then(|r| r.split('-').next())
-        {
-            let alive = pid
-                .parse::<u32>()
-                .map(|p| p == std::process::id() || Path::new(&format!("/proc/{p}")).exists());
+        } else if let Some(pid) = name.strip_prefix(".unblock-").and_then(|r| r.strip_suffix(".tmp")).and_then(|r| r.split('-').next()) {
+            let alive = pid.parse::<u32>().map(|p| p == std::process::id() || Path::new(&format!("/proc/{p}")).exists());
             if matches!(alive, Ok(false)) && cfg!(target_os = "linux") {
                 let _ = std::fs::remove_file(&path);
             }
@@ -241,38 +212,22 @@ mod tests {
         assert_ne!(base, content_hash(b"bvh", None, "m1", &r));
         assert_ne!(base, content_hash(b"bvh", Some(b""), "m1", &r));
         assert_ne!(base, content_hash(b"bvh", Some(b"toml"), "m2", &r));
-        let blend = DetailRequest {
-            method: Some(Method::Blend),
-            ..r
-        };
+        let blend = DetailRequest { method: Some(Method::Blend), ..r };
         assert_ne!(base, content_hash(b"bvh", Some(b"toml"), "m1", &blend));
         // Length prefixes: moving bytes between the parts changes the hash.
-        assert_ne!(
-            content_hash(b"ab", Some(b"c"), "m", &r),
-            content_hash(b"a", Some(b"bc"), "m", &r)
-        );
+        assert_ne!(content_hash(b"ab", Some(b"c"), "m", &r), content_hash(b"a", Some(b"bc"), "m", &r));
     }
 
     #[test]
     fn error_file_reads_back() {
         let tmp = tempfile::tempdir().unwrap();
         let p = tmp.path().join("x.error.txt");
-        let e = JobError {
-            file: Some("/in/x.bvh".into()),
-            line: Some(7),
-            message: "bad\nthing".into(),
-        };
+        let e = JobError { file: Some("/in/x.bvh".into()), line: Some(7), message: "bad\nthing".into() };
         write_error(&p, &e, Some("abc")).unwrap();
         let text = std::fs::read_to_string(&p).unwrap();
         assert!(text.starts_with("/in/x.bvh:7: bad thing\n"), "{text}");
         let (back, hash) = parse_error_file(&text);
-        assert_eq!(
-            back,
-            JobError {
-                message: "bad thing".into(),
-                ..e
-            }
-        );
+        assert_eq!(back, JobError { message: "bad thing".into(), ..e });
         assert_eq!(hash.as_deref(), Some("abc"));
     }
 
@@ -293,9 +248,7 @@ mod tests {
         let tmp = tempfile::tempdir().unwrap();
         std::fs::create_dir(tmp.path().join("a")).unwrap();
         let dead = tmp.path().join("a/.unblock-4000000000-1.tmp");
-        let live = tmp
-            .path()
-            .join(format!(".unblock-{}-1.tmp", std::process::id()));
+        let live = tmp.path().join(format!(".unblock-{}-1.tmp", std::process::id()));
         std::fs::write(&dead, b"x").unwrap();
         std::fs::write(&live, b"x").unwrap();
         clean_stale_temps(tmp.path());

@@ -18,9 +18,7 @@ pub(crate) fn input_key(roots: &Roots, path: &Path) -> Option<PathBuf> {
     let rel = roots.relative(path)?;
     if path.starts_with(&roots.out)
         || rel.as_os_str().is_empty()
-        || rel
-            .components()
-            .any(|c| c.as_os_str().to_string_lossy().starts_with('.'))
+        || rel.components().any(|c| c.as_os_str().to_string_lossy().starts_with('.'))
     {
         return None;
     }
@@ -89,10 +87,7 @@ pub(crate) fn watch_plan(roots: &Roots) -> Vec<(PathBuf, bool)> {
         };
         for entry in entries.flatten() {
             let path = entry.path();
-            if path != roots.out
-                && entry.file_type().map(|k| k.is_dir()).unwrap_or(false)
-                && !is_hidden(&path)
-            {
+            if path != roots.out && entry.file_type().map(|k| k.is_dir()).unwrap_or(false) && !is_hidden(&path) {
                 stack.push(path);
             }
         }
@@ -103,17 +98,14 @@ pub(crate) fn watch_plan(roots: &Roots) -> Vec<(PathBuf, bool)> {
 /// A folder a non-recursive watch of its parent reported: does it need a recursive watch of its
 /// own (it is inside the watched folder, not hidden, and neither is nor holds the output)?
 pub(crate) fn needs_own_watch(roots: &Roots, dir: &Path) -> bool {
-    roots
-        .relative(dir)
-        .is_some_and(|r| !r.as_os_str().is_empty())
+    roots.relative(dir).is_some_and(|r| !r.as_os_str().is_empty())
         && !is_hidden(dir)
         && !roots.out.starts_with(dir)
         && !dir.starts_with(&roots.out)
 }
 
 fn is_hidden(path: &Path) -> bool {
-    path.file_name()
-        .is_some_and(|n| n.to_string_lossy().starts_with('.'))
+    path.file_name().is_some_and(|n| n.to_string_lossy().starts_with('.'))
 }
 
 /// Size and modification time of one file, or its absence.
@@ -133,29 +125,18 @@ pub(crate) struct Stamps {
 
 fn stamp(path: &Path) -> Option<Stamp> {
     let m = std::fs::metadata(path).ok()?;
-    Some(Stamp {
-        len: m.len(),
-        modified: m.modified().ok(),
-        regular: m.is_file(),
-    })
+    Some(Stamp { len: m.len(), modified: m.modified().ok(), regular: m.is_file() })
 }
 
 impl Stamps {
     /// Stats job key `bvh` and its sidecar now.
     pub fn of(bvh: &Path) -> Stamps {
-        Stamps {
-            bvh: stamp(bvh),
-            sidecar: stamp(&sidecar_of(bvh)),
-        }
+        Stamps { bvh: stamp(bvh), sidecar: stamp(&sidecar_of(bvh)) }
     }
 
     /// The newest modification time of the two.
     fn newest(&self) -> Option<SystemTime> {
-        [self.bvh, self.sidecar]
-            .iter()
-            .flatten()
-            .filter_map(|s| s.modified)
-            .max()
+        [self.bvh, self.sidecar].iter().flatten().filter_map(|s| s.modified).max()
     }
 }
 
@@ -172,39 +153,21 @@ pub(crate) struct Settler {
 
 impl Settler {
     pub fn new(quiet: Duration) -> Settler {
-        Settler {
-            quiet,
-            pending: HashMap::new(),
-        }
+        Settler { quiet, pending: HashMap::new() }
     }
 
     /// `key` (or its sidecar) just changed: its quiet period starts again.
     pub fn touch(&mut self, key: &Path, now: Instant) {
-        self.pending.insert(
-            key.to_path_buf(),
-            Pending {
-                seen: Stamps::of(key),
-                since: now,
-            },
-        );
+        self.pending.insert(key.to_path_buf(), Pending { seen: Stamps::of(key), since: now });
     }
 
     /// `key` exists but no change was seen (start-up, a re-run): ready at once if its files were
     /// last modified more than a quiet period ago, else after one.
     pub fn touch_existing(&mut self, key: &Path, now: Instant) {
         let seen = Stamps::of(key);
-        let old = seen
-            .newest()
-            .and_then(|m| m.elapsed().ok())
-            .is_some_and(|age| age >= self.quiet);
-        let since = if old {
-            now.checked_sub(self.quiet).unwrap_or(now)
-        } else {
-            now
-        };
-        self.pending
-            .entry(key.to_path_buf())
-            .or_insert(Pending { seen, since });
+        let old = seen.newest().and_then(|m| m.elapsed().ok()).is_some_and(|age| age >= self.quiet);
+        let since = if old { now.checked_sub(self.quiet).unwrap_or(now) } else { now };
+        self.pending.entry(key.to_path_buf()).or_insert(Pending { seen, since });
     }
 
     /// When the next input's quiet period ends.
@@ -216,12 +179,7 @@ impl Settler {
     /// input whose stamps moved without an event waits another quiet period.
     pub fn take_settled(&mut self, now: Instant) -> Vec<(PathBuf, Stamps)> {
         let quiet = self.quiet;
-        let due: Vec<PathBuf> = self
-            .pending
-            .iter()
-            .filter(|(_, p)| p.since + quiet <= now)
-            .map(|(k, _)| k.clone())
-            .collect();
+        let due: Vec<PathBuf> = self.pending.iter().filter(|(_, p)| p.since + quiet <= now).map(|(k, _)| k.clone()).collect();
         let mut settled = Vec::new();
         for key in due {
             let current = Stamps::of(&key);
@@ -230,10 +188,7 @@ impl Settler {
                 self.pending.remove(&key);
                 settled.push((key, current));
             } else {
-                *p = Pending {
-                    seen: current,
-                    since: now,
-                };
+                *p = Pending { seen: current, since: now };
             }
         }
         settled.sort_by(|a, b| a.0.cmp(&b.0));
@@ -257,10 +212,7 @@ mod tests {
 
     fn roots(tmp: &Path) -> Roots {
         let dir = tmp.canonicalize().unwrap();
-        Roots {
-            out: dir.join("detailed"),
-            dir,
-        }
+        Roots { out: dir.join("detailed"), dir }
     }
 
     #[test]
@@ -268,14 +220,8 @@ mod tests {
         let tmp = tempfile::tempdir().unwrap();
         let r = roots(tmp.path());
         let d = &r.dir;
-        assert_eq!(
-            input_key(&r, &d.join("a/kick.bvh")),
-            Some(d.join("a/kick.bvh"))
-        );
-        assert_eq!(
-            input_key(&r, &d.join("a/kick.toml")),
-            Some(d.join("a/kick.bvh"))
-        );
+        assert_eq!(input_key(&r, &d.join("a/kick.bvh")), Some(d.join("a/kick.bvh")));
+        assert_eq!(input_key(&r, &d.join("a/kick.toml")), Some(d.join("a/kick.bvh")));
         assert_eq!(input_key(&r, &d.join("detailed/kick.bvh")), None);
         assert_eq!(input_key(&r, &d.join("detailed/a/kick.toml")), None);
         assert_eq!(input_key(&r, &d.join(".unblock-1-2.tmp")), None);

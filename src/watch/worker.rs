@@ -67,31 +67,13 @@ pub(crate) enum Outcome {
 }
 
 /// Runs tasks from `tasks` until the coordinator drops its end.
-pub(crate) fn work(
-    index: usize,
-    prior: Arc<Prior>,
-    tasks: Receiver<Task>,
-    to_coordinator: Sender<Msg>,
-) {
+pub(crate) fn work(index: usize, prior: Arc<Prior>, tasks: Receiver<Task>, to_coordinator: Sender<Msg>) {
     while let Ok(task) = tasks.recv() {
         let started = Instant::now();
         // A panic in one run fails that job, not the daemon.
-        let outcome = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-            run(&prior, &task, &to_coordinator)
-        }))
-        .unwrap_or_else(|p| {
-            Outcome::Failed(DetailError::Internal(anyhow::anyhow!(
-                "detailing panicked: {}",
-                panic_text(&p)
-            )))
-        });
-        let msg = WorkerMsg::Finished {
-            worker: index,
-            job: task.job,
-            run: task.run,
-            outcome,
-            duration_s: started.elapsed().as_secs_f64(),
-        };
+        let outcome = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| run(&prior, &task, &to_coordinator)))
+            .unwrap_or_else(|p| Outcome::Failed(DetailError::Internal(anyhow::anyhow!("detailing panicked: {}", panic_text(&p)))));
+        let msg = WorkerMsg::Finished { worker: index, job: task.job, run: task.run, outcome, duration_s: started.elapsed().as_secs_f64() };
         if to_coordinator.send(Msg::Worker(msg)).is_err() {
             break;
         }
@@ -117,12 +99,7 @@ fn run(prior: &Prior, task: &Task, tx: &Sender<Msg>) -> Outcome {
     };
     let method = opts.method.name().parse::<Method>().unwrap_or_default();
     let label = detail::method_label(&opts.method, opts.tolerance);
-    let _ = tx.send(Msg::Worker(WorkerMsg::Started {
-        job: task.job,
-        run: task.run,
-        method,
-        label,
-    }));
+    let _ = tx.send(Msg::Worker(WorkerMsg::Started { job: task.job, run: task.run, method, label }));
     let mut last_sent: Option<Instant> = None;
     let mut progress = |done: usize, total: usize| {
         if cancelled() {
@@ -130,12 +107,7 @@ fn run(prior: &Prior, task: &Task, tx: &Sender<Msg>) -> Outcome {
         }
         if last_sent.is_none_or(|t| t.elapsed() >= PROGRESS_INTERVAL) {
             last_sent = Some(Instant::now());
-            let _ = tx.send(Msg::Worker(WorkerMsg::Progress {
-                job: task.job,
-                run: task.run,
-                done,
-                total,
-            }));
+            let _ = tx.send(Msg::Worker(WorkerMsg::Progress { job: task.job, run: task.run, done, total }));
         }
         true
     };
@@ -150,10 +122,7 @@ fn run(prior: &Prior, task: &Task, tx: &Sender<Msg>) -> Outcome {
     }
     done.report.content_hash = Some(task.hash.clone());
     match done.write(&task.output) {
-        Ok(_) => Outcome::Written {
-            report: Box::new(done.report),
-            method,
-        },
+        Ok(_) => Outcome::Written { report: Box::new(done.report), method },
         Err(e) => Outcome::Failed(e),
     }
 }

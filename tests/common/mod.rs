@@ -27,8 +27,16 @@ pub fn mocap_dir() -> Option<PathBuf> {
 pub fn synthetic_motion(take: u64, frames: usize, fps: f64) -> CanonicalMotion {
     let mut rng = ChaCha8Rng::seed_from_u64(take);
     let omega = rng.gen_range(4.0..8.0);
-    let amp: Vec<(f64, f64, f64, f64)> =
-        (0..NUM_JOINTS).map(|_| (rng.gen_range(10.0..30.0), rng.gen_range(0.0..std::f64::consts::TAU), rng.gen_range(0.0..10.0), rng.gen_range(0.0..std::f64::consts::TAU))).collect();
+    let amp: Vec<(f64, f64, f64, f64)> = (0..NUM_JOINTS)
+        .map(|_| {
+            (
+                rng.gen_range(10.0..30.0),
+                rng.gen_range(0.0..std::f64::consts::TAU),
+                rng.gen_range(0.0..10.0),
+                rng.gen_range(0.0..std::f64::consts::TAU),
+            )
+        })
+        .collect();
     let turn = rng.gen_range(-20.0..20.0);
     let speed = omega * 20.0;
     let mut rot = Vec::with_capacity(frames);
@@ -39,7 +47,8 @@ pub fn synthetic_motion(take: u64, frames: usize, fps: f64) -> CanonicalMotion {
         for (j, m) in r.iter_mut().enumerate() {
             let (ax, px, az, pz) = amp[j];
             // Offset keeps the x swing away from zero: 5..(ax + 5) degrees.
-            *m = mat_mul(&axis_rotation(0, 5.0 + ax * (0.5 + 0.5 * (omega * t + px).sin())), &axis_rotation(2, az * (omega * t + pz).sin()));
+            *m =
+                mat_mul(&axis_rotation(0, 5.0 + ax * (0.5 + 0.5 * (omega * t + px).sin())), &axis_rotation(2, az * (omega * t + pz).sin()));
         }
         let yaw = turn * t;
         r[0] = mat_mul(&axis_rotation(1, yaw), &r[0]);

@@ -139,22 +139,20 @@ pub fn run_ablations_with(opts: &BenchOptions, prior: &Prior, encoder: &MotionEn
     let rows: Vec<AblationRow> = configs
         .iter()
         .zip(summaries)
-        .map(|(c, e)| {
-            AblationRow {
-                label: c.label.clone(),
-                group: c.group.to_string(),
-                sampler: SamplerInfo::of(&c.sampler, prior),
-                interval_of_1000: c.interval_of_1000,
-                running: matches!(c.method, MethodParams::Refine { running: true }),
-                c: c.c,
-                fid: e.fid.fid,
-                fid_lo: e.fid.lo,
-                fid_hi: e.fid.hi,
-                jitter: e.means.jitter,
-                footskate: e.means.footskate,
-                ke: e.means.ke,
-                seconds_per_clip: e.seconds,
-            }
+        .map(|(c, e)| AblationRow {
+            label: c.label.clone(),
+            group: c.group.to_string(),
+            sampler: SamplerInfo::of(&c.sampler, prior),
+            interval_of_1000: c.interval_of_1000,
+            running: matches!(c.method, MethodParams::Refine { running: true }),
+            c: c.c,
+            fid: e.fid.fid,
+            fid_lo: e.fid.lo,
+            fid_hi: e.fid.hi,
+            jitter: e.means.jitter,
+            footskate: e.means.footskate,
+            ke: e.means.ke,
+            seconds_per_clip: e.seconds,
         })
         .collect();
     let report = AblationReport {
@@ -184,7 +182,9 @@ pub fn ablation_markdown(r: &AblationReport) -> String {
     s.push_str(&format!("- clips: {} real 3 s windows ({}), seed {}; synthetic blocking as in the benchmark\n", r.clips, r.data, r.seed));
     s.push_str(&format!("- model: {}; FID encoder: {}; FID interval: 95% bootstrap, {FID_BOOTSTRAP_REPS} reps\n", r.model, r.encoder));
     s.push_str("- N is in sampler steps; \"N/1000\" is the same interval on the paper's 1000-step schedule\n\n");
-    s.push_str("| Configuration | c | N/1000 | FID ↓ [95% CI] | Jitter ↓ | FootSkate ↓ | KE ↓ | s/clip |\n|---|---|---|---|---|---|---|---|\n");
+    s.push_str(
+        "| Configuration | c | N/1000 | FID ↓ [95% CI] | Jitter ↓ | FootSkate ↓ | KE ↓ | s/clip |\n|---|---|---|---|---|---|---|---|\n",
+    );
     for x in &r.rows {
         s.push_str(&format!(
             "| {} | {} | {} | {} [{}, {}] | {} | {} | {} | {} |\n",
@@ -286,7 +286,9 @@ fn draw_ablation_panel(
             let at = (p.seconds_per_clip, v);
             chart.draw_series(std::iter::once(Circle::new(at, 5, color.filled()))).map_err(|x| e(&x))?;
             if hi > lo {
-                chart.draw_series(std::iter::once(PathElement::new(vec![(at.0, lo.max(0.0)), (at.0, hi)], color.mix(0.4)))).map_err(|x| e(&x))?;
+                chart
+                    .draw_series(std::iter::once(PathElement::new(vec![(at.0, lo.max(0.0)), (at.0, hi)], color.mix(0.4))))
+                    .map_err(|x| e(&x))?;
             }
             if text {
                 let label = match p.group.as_str() {
@@ -294,7 +296,9 @@ fn draw_ablation_panel(
                     "ddpm" => format!("DDPM N={}", p.interval_of_1000),
                     _ => "running".to_string(),
                 };
-                chart.draw_series(std::iter::once(Text::new(label, at, ("sans-serif", 13).into_font().color(&color)))).map_err(|x| e(&x))?;
+                chart
+                    .draw_series(std::iter::once(Text::new(label, at, ("sans-serif", 13).into_font().color(&color))))
+                    .map_err(|x| e(&x))?;
             }
         }
     }
@@ -303,4 +307,3 @@ fn draw_ablation_panel(
     }
     Ok(())
 }
-

@@ -110,7 +110,11 @@ fn important_indices() -> Vec<usize> {
 /// [`MIN_KEY_GAP`] + 1 frames), as in the paper's sec. 4.2. Deterministic given the rng state.
 pub fn synthetic_case(clip: &[f32], rng: &mut ChaCha8Rng) -> Case {
     let n = clip.len() / FEATURE_DIM;
-    assert!(n > MIN_KEY_GAP && clip.len().is_multiple_of(FEATURE_DIM), "synthetic_case needs a clip of at least {} whole frames", MIN_KEY_GAP + 1);
+    assert!(
+        n > MIN_KEY_GAP && clip.len().is_multiple_of(FEATURE_DIM),
+        "synthetic_case needs a clip of at least {} whole frames",
+        MIN_KEY_GAP + 1
+    );
     // Keys that fit at the minimum gap.
     let fit = (n - 1) / MIN_KEY_GAP + 1;
     let count = rng.gen_range(MIN_KEYS..=MAX_KEYS.min(fit));
@@ -184,7 +188,13 @@ pub fn write_case(case: &Case, dir: &Path, name: &str, tolerance: f32, seed: Opt
     toml.push_str(&format!("\n[tolerance]\nposed = {tolerance:?}\nunposed = {tolerance:?}\n"));
     for k in &case.keys {
         let posed: Vec<String> = (0..NUM_JOINTS).filter(|&j| k.posed[j]).map(|j| format!("\"{}\"", CANONICAL[j].name)).collect();
-        toml.push_str(&format!("\n[[key]]\nframe = {}  # taken from frame {} ({:+})\nposed = [{}]\n", k.frame, k.source, k.shift(), posed.join(", ")));
+        toml.push_str(&format!(
+            "\n[[key]]\nframe = {}  # taken from frame {} ({:+})\nposed = [{}]\n",
+            k.frame,
+            k.source,
+            k.shift(),
+            posed.join(", ")
+        ));
     }
     crate::atomic::write(&crate::detail::sidecar::Sidecar::path_for(&bvh_path), toml.as_bytes())?;
     Ok(bvh_path)

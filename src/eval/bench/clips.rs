@@ -167,7 +167,11 @@ pub fn folder_clips(dir: &Path) -> Result<ClipSet> {
         }
     }
     if out.clips.is_empty() {
-        bail!("{}: no BVH file of at least {WINDOW} frames at {MODEL_FPS} fps on a supported rig ({} files found)", dir.display(), files.len());
+        bail!(
+            "{}: no BVH file of at least {WINDOW} frames at {MODEL_FPS} fps on a supported rig ({} files found)",
+            dir.display(),
+            files.len()
+        );
     }
     Ok(out)
 }

@@ -74,7 +74,8 @@ pub fn euler_filter_frames(bvh: &mut Bvh) {
     let n = bvh.num_channels;
     for f in 1..bvh.num_frames() {
         for j in &bvh.joints {
-            let rot: Vec<usize> = j.channels.iter().enumerate().filter(|(_, c)| c.is_rotation()).map(|(i, _)| j.first_channel + i).collect();
+            let rot: Vec<usize> =
+                j.channels.iter().enumerate().filter(|(_, c)| c.is_rotation()).map(|(i, _)| j.first_channel + i).collect();
             let [a, b, c] = rot[..] else { continue };
             let prev = [bvh.motion[(f - 1) * n + a], bvh.motion[(f - 1) * n + b], bvh.motion[(f - 1) * n + c]];
             let cur = [bvh.motion[f * n + a], bvh.motion[f * n + b], bvh.motion[f * n + c]];

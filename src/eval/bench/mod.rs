@@ -35,15 +35,18 @@ mod probe;
 mod speed;
 mod table1;
 
-pub use ablations::{ablation_markdown, plot_ablation, run_ablations, run_ablations_with, AblationReport, AblationRow, ABLATION_INTERVALS, ABLATION_TOLERANCES};
+pub use ablations::{
+    ablation_markdown, plot_ablation, run_ablations, run_ablations_with, AblationReport, AblationRow, ABLATION_INTERVALS,
+    ABLATION_TOLERANCES,
+};
 pub use cases::{case_rng, make_cases, synthetic_case, write_case, Case, CaseKey, MAX_KEYS, MAX_KEY_SHIFT, MIN_KEYS, MIN_KEY_GAP, REST_6D};
 pub use clips::{folder_clips, real_clips, split_clips, split_windows, Clip, ClipGroup, ClipSet, CLIP_STRIDE};
 pub use evaluate::{embed_windows, EvalConfig, Generator, FID_BOOTSTRAP_REPS};
 pub use interpolate::{euler_filter, euler_filter_frames, interpolate_channels, interpolated_window, Interpolation};
 pub use methods::{select_methods, table_methods, BenchMethod, SOFTMASK_WIDTH_FRAMES};
 pub use probe::{
-    denoiser_probe, denoiser_probe_with, motion_energy, Denoise, probe_conditions, probe_markdown, run_probe, ProbeOptions, ProbeReport, ProbeRow, PROBE_ENERGY_BAND, PROBE_MSE_MAX,
-    PROBE_TARGET_MAX_T, PROBE_TIMESTEPS,
+    denoiser_probe, denoiser_probe_with, motion_energy, probe_conditions, probe_markdown, run_probe, Denoise, ProbeOptions, ProbeReport,
+    ProbeRow, PROBE_ENERGY_BAND, PROBE_MSE_MAX, PROBE_TARGET_MAX_T, PROBE_TIMESTEPS,
 };
 pub use speed::{matmul_gflops, speed_bench, speed_markdown, SpeedMarkdown, SpeedReport, SpeedStats};
 pub use table1::{
@@ -148,7 +151,13 @@ impl SamplerInfo {
     }
 
     pub(crate) fn describe(&self) -> String {
-        format!("{} {} steps, refine every {}, ground fix {}", self.kind, self.steps, self.refine_every, if self.ground_fix { "on" } else { "off" })
+        format!(
+            "{} {} steps, refine every {}, ground fix {}",
+            self.kind,
+            self.steps,
+            self.refine_every,
+            if self.ground_fix { "on" } else { "off" }
+        )
     }
 }
 
@@ -176,5 +185,6 @@ pub fn sig3(v: f64) -> String {
 /// Loads the FID encoder, saying how to get one.
 pub(crate) fn load_encoder(dir: &Path) -> anyhow::Result<crate::eval::encoder::MotionEncoder> {
     use anyhow::Context;
-    crate::eval::encoder::MotionEncoder::load(dir).with_context(|| format!("loading the FID encoder from {} (train it first)", dir.display()))
+    crate::eval::encoder::MotionEncoder::load(dir)
+        .with_context(|| format!("loading the FID encoder from {} (train it first)", dir.display()))
 }

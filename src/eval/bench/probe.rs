@@ -106,7 +106,13 @@ pub fn probe_conditions(windows: &[Vec<f32>], seed: u64) -> Vec<Vec<f32>> {
 
 /// The probe with the prior's own model: R keeps the condition, U gets the null condition.
 /// `windows` are raw real windows of [`WINDOW`] frames; `progress` hears forwards done / total.
-pub fn denoiser_probe(prior: &Prior, windows: &[Vec<f32>], opts: &ProbeOptions, seed: u64, progress: &BenchProgress) -> Result<ProbeReport> {
+pub fn denoiser_probe(
+    prior: &Prior,
+    windows: &[Vec<f32>],
+    opts: &ProbeOptions,
+    seed: u64,
+    progress: &BenchProgress,
+) -> Result<ProbeReport> {
     let conds = probe_conditions(windows, seed);
     let mut forward = |x_t: &Tensor, t: &[usize], cond: Option<&Tensor>| -> Result<Tensor> {
         let b = t.len();
@@ -187,7 +193,13 @@ pub fn denoiser_probe_with(
             }
         }
         let cells = (n * len) as f64;
-        rows.push(ProbeRow { t, r_energy_ratio: energy[0] / real_energy, r_mse: sq[0] / cells, u_energy_ratio: energy[1] / real_energy, u_mse: sq[1] / cells });
+        rows.push(ProbeRow {
+            t,
+            r_energy_ratio: energy[0] / real_energy,
+            r_mse: sq[0] / cells,
+            u_energy_ratio: energy[1] / real_energy,
+            u_mse: sq[1] / cells,
+        });
     }
     let mut report = ProbeReport {
         windows: n,
@@ -227,13 +239,23 @@ pub fn probe_markdown(r: &ProbeReport) -> String {
     s.push_str("- x_t = q_sample(x₀, t, ε), ε shared by R and U; R sees X (2–10 random keys of the window moved up to ±0.25 s, linear, as in training), U the null condition\n");
     s.push_str("- energy ÷ real: mean frame-to-frame change ‖x̂₀[f+1] − x̂₀[f]‖ of the normalised features ÷ the real windows'; MSE: mean (x̂₀ − x₀)² in the normaliser's units\n");
     s.push_str(&format!("- the condition X itself: energy ÷ real = {}\n\n", sig3(r.condition_energy_ratio)));
-    s.push_str(&format!("| t | R energy ÷ real | R MSE | U energy ÷ real | U MSE | target (t ≤ {PROBE_TARGET_MAX_T}) |\n|---|---|---|---|---|---|\n"));
+    s.push_str(&format!(
+        "| t | R energy ÷ real | R MSE | U energy ÷ real | U MSE | target (t ≤ {PROBE_TARGET_MAX_T}) |\n|---|---|---|---|---|---|\n"
+    ));
     for x in &r.rows {
         let judged = x.t <= PROBE_TARGET_MAX_T;
-        let energy = |v: f64| if judged { format!("{}: {}", sig3(v), if (lo..=hi).contains(&v) { "pass" } else { "FAIL" }) } else { sig3(v) };
+        let energy =
+            |v: f64| if judged { format!("{}: {}", sig3(v), if (lo..=hi).contains(&v) { "pass" } else { "FAIL" }) } else { sig3(v) };
         let mse = |v: f64| if judged { format!("{}: {}", sig3(v), if v <= PROBE_MSE_MAX { "pass" } else { "FAIL" }) } else { sig3(v) };
         let target = if judged { format!("energy {lo}–{hi}, MSE ≤ {PROBE_MSE_MAX}") } else { "-".into() };
-        s.push_str(&format!("| {} | {} | {} | {} | {} | {target} |\n", x.t, energy(x.r_energy_ratio), mse(x.r_mse), energy(x.u_energy_ratio), mse(x.u_mse)));
+        s.push_str(&format!(
+            "| {} | {} | {} | {} | {} | {target} |\n",
+            x.t,
+            energy(x.r_energy_ratio),
+            mse(x.r_mse),
+            energy(x.u_energy_ratio),
+            mse(x.u_mse)
+        ));
     }
     s
 }

@@ -48,7 +48,13 @@ fn stats(sampler: SamplerInfo, mut t: Vec<f64>) -> SpeedStats {
     } else {
         0.5 * (t[n / 2 - 1] + t[n / 2])
     };
-    SpeedStats { sampler, reps: n, median_s: median, min_s: t.first().copied().unwrap_or(f64::NAN), max_s: t.last().copied().unwrap_or(f64::NAN) }
+    SpeedStats {
+        sampler,
+        reps: n,
+        median_s: median,
+        min_s: t.first().copied().unwrap_or(f64::NAN),
+        max_s: t.last().copied().unwrap_or(f64::NAN),
+    }
 }
 
 /// Wall time of [`detail::detail`] (refine, the file's sidecar tolerances) on one blocking file:
@@ -77,12 +83,25 @@ pub fn speed_bench(prior: &Prior, shot_path: &Path, reps: usize) -> Result<Speed
     let fps = shot.bvh.fps();
     let seconds = frames as f64 / fps;
     let mut md = String::new();
-    md.push_str(&format!("Detailing {} ({frames} frames at {fps:.1} fps, {seconds:.2} s; {} keys; model {})\n\n", shot_path.display(), shot.blocking.keys.len(), prior.source));
+    md.push_str(&format!(
+        "Detailing {} ({frames} frames at {fps:.1} fps, {seconds:.2} s; {} keys; model {})\n\n",
+        shot_path.display(),
+        shot.blocking.keys.len(),
+        prior.source
+    ));
     md.push_str("| Sampler | reps | median s | min s | max s |\n|---|---|---|---|---|\n");
     for s in [&fast_stats, &paper_stats] {
         md.push_str(&format!("| {} | {} | {:.3} | {:.3} | {:.3} |\n", s.sampler.describe(), s.reps, s.median_s, s.min_s, s.max_s));
     }
-    Ok(SpeedReport { file: shot_path.display().to_string(), frames, fps, seconds_of_motion: seconds, fast: fast_stats, paper: paper_stats, markdown: md })
+    Ok(SpeedReport {
+        file: shot_path.display().to_string(),
+        frames,
+        fps,
+        seconds_of_motion: seconds,
+        fast: fast_stats,
+        paper: paper_stats,
+        markdown: md,
+    })
 }
 
 /// Measured throughput of one large f32 matmul (n x n by n x n) on the CPU, GFLOP/s (median of `reps`).
@@ -124,7 +143,11 @@ pub fn speed_markdown(model_dir: &Path, cache: &Path, data: Option<&Path>) -> Re
     let _ = std::fs::remove_dir_all(&dir);
     let mut md = String::new();
     md.push_str("## Model\n\n| | value |\n|---|---|\n");
-    md.push_str(&format!("| parameters | {} |\n| matmul FLOPs per batch-1 forward | {:.1} M |\n", single.params, single.flops_per_forward as f64 / 1e6));
+    md.push_str(&format!(
+        "| parameters | {} |\n| matmul FLOPs per batch-1 forward | {:.1} M |\n",
+        single.params,
+        single.flops_per_forward as f64 / 1e6
+    ));
     md.push_str(&format!(
         "| batch-1 forward (median) | {:.2} ms = {:.1} GFLOP/s |\n| batch-64 training step (median) | {:.0} ms = {:.1} GFLOP/s |\n",
         single.forward_ms_median, single.gflops_forward, single.train_step_ms_median, single.gflops_train
@@ -135,7 +158,10 @@ pub fn speed_markdown(model_dir: &Path, cache: &Path, data: Option<&Path>) -> Re
         100.0 * single.gflops_forward / peak1,
         100.0 * single.gflops_train / peak1
     ));
-    md.push_str(&format!("(threads: RAYON_NUM_THREADS={})\n\n## Detailing a 3 s blocking\n\n", std::env::var("RAYON_NUM_THREADS").unwrap_or_default()));
+    md.push_str(&format!(
+        "(threads: RAYON_NUM_THREADS={})\n\n## Detailing a 3 s blocking\n\n",
+        std::env::var("RAYON_NUM_THREADS").unwrap_or_default()
+    ));
     md.push_str(&report.markdown);
     Ok(SpeedMarkdown { markdown: md, warnings: clips.warnings })
 }

@@ -17,7 +17,10 @@ use serde::{Deserialize, Serialize};
 
 use super::cases::{make_cases, write_case, MAX_KEYS, MAX_KEY_SHIFT, MIN_KEYS, MIN_KEY_GAP};
 use super::clips::{folder_clips, pick, short_pick_warning, split_clips, Clip, ClipGroup};
-use super::evaluate::{check_inputs, embed_windows, evaluate, mean_scores, par_map, pose_speed_fd, summarize, EvalConfig, Generator, RealSet, RowRun, FID_BOOTSTRAP_REPS};
+use super::evaluate::{
+    check_inputs, embed_windows, evaluate, mean_scores, par_map, pose_speed_fd, summarize, EvalConfig, Generator, RealSet, RowRun,
+    FID_BOOTSTRAP_REPS,
+};
 use super::interpolate::Interpolation;
 use super::methods::{select_methods, table_methods};
 use super::{load_encoder, sig3, with_ext, BenchOptions, SamplerInfo};
@@ -138,7 +141,8 @@ pub fn run_bench(opts: &BenchOptions) -> Result<BenchReport> {
     let prior = Prior::load(&opts.model_dir)?;
     let encoder = load_encoder(&opts.encoder_dir)?;
     let mocap = crate::train::dataset::default_mocap_dir();
-    let loaded = MocapDataset::load(&mocap, &opts.cache).with_context(|| format!("loading {} (training windows for the FID floor)", mocap.display()));
+    let loaded = MocapDataset::load(&mocap, &opts.cache)
+        .with_context(|| format!("loading {} (training windows for the FID floor)", mocap.display()));
     let mut warnings = Vec::new();
     let (clips, ds) = match &opts.data {
         None => {
@@ -433,15 +437,13 @@ pub fn ratios(r: &BenchReport) -> String {
     const OURS: &str = "refine c=0.5";
     const BASE: &str = "no-tolerance";
     type Get = fn(&BenchRow) -> f64;
-    let metrics_list: [(&str, Get, f64); 4] = [
-        ("FootSkate", |x| x.footskate, 0.63),
-        ("Jitter", |x| x.jitter, 0.79),
-        ("FID", |x| x.fid, 0.49),
-        ("KE", |x| x.ke, 1.5),
-    ];
+    let metrics_list: [(&str, Get, f64); 4] =
+        [("FootSkate", |x| x.footskate, 0.63), ("Jitter", |x| x.jitter, 0.79), ("FID", |x| x.fid, 0.49), ("KE", |x| x.ke, 1.5)];
     let verdict = |ok: bool| if ok { "pass" } else { "FAIL" };
     let mut s = String::new();
-    s.push_str(&format!("## Paper targets: {OURS} ÷ {BASE}\n\n| Metric | {OURS} | {BASE} | ratio | target | |\n|---|---|---|---|---|---|\n"));
+    s.push_str(&format!(
+        "## Paper targets: {OURS} ÷ {BASE}\n\n| Metric | {OURS} | {BASE} | ratio | target | |\n|---|---|---|---|---|---|\n"
+    ));
     for (name, get, target) in metrics_list {
         match (row(r, OURS), row(r, BASE)) {
             (Some(a), Some(b)) => {
@@ -456,13 +458,8 @@ pub fn ratios(r: &BenchReport) -> String {
     let baselines: Vec<&BenchRow> = r.rows.iter().filter(|x| !x.method.starts_with("refine")).collect();
     match row(r, OURS) {
         Some(ours) if !baselines.is_empty() => {
-            let all: [(&str, Get); 5] = [
-                ("FootSkate", |x| x.footskate),
-                ("Jitter", |x| x.jitter),
-                ("FID", |x| x.fid),
-                ("KE", |x| x.ke),
-                ("KE(all)", |x| x.ke_all),
-            ];
+            let all: [(&str, Get); 5] =
+                [("FootSkate", |x| x.footskate), ("Jitter", |x| x.jitter), ("FID", |x| x.fid), ("KE", |x| x.ke), ("KE(all)", |x| x.ke_all)];
             for (name, get) in all {
                 let losers: Vec<&str> = baselines.iter().filter(|b| !(get(ours) < get(b))).map(|b| b.method.as_str()).collect();
                 if losers.is_empty() {
@@ -522,7 +519,10 @@ fn targets_of(v: &View) -> String {
     let at_085 = detail::method_label(&MethodParams::Refine { running: false }, Some(0.85));
     type Cell<'a> = Box<dyn Fn(&BenchRow) -> String + 'a>;
     let mut lines: Vec<(String, Cell)> = vec![
-        ("joint speed ÷ real in 0.9–1.1".into(), Box::new(|x: &BenchRow| judged(sig3(x.joint_speed_ratio), (0.9..=1.1).contains(&x.joint_speed_ratio)))),
+        (
+            "joint speed ÷ real in 0.9–1.1".into(),
+            Box::new(|x: &BenchRow| judged(sig3(x.joint_speed_ratio), (0.9..=1.1).contains(&x.joint_speed_ratio))),
+        ),
         (
             format!("PS-FD ≤ 0.8 × spline ({})", spline.map_or("-".into(), |s| sig3(0.8 * s.pose_speed_fd))),
             Box::new(move |x: &BenchRow| match spline {
@@ -530,8 +530,14 @@ fn targets_of(v: &View) -> String {
                 None => "n/a (no spline row)".into(),
             }),
         ),
-        (format!("FootSkate ≤ 1.2 × real ({})", sig3(1.2 * f.footskate)), Box::new(|x: &BenchRow| judged(sig3(x.footskate), x.footskate <= 1.2 * f.footskate))),
-        (format!("Jitter ≤ 1.2 × real ({})", sig3(1.2 * f.jitter)), Box::new(|x: &BenchRow| judged(sig3(x.jitter), x.jitter <= 1.2 * f.jitter))),
+        (
+            format!("FootSkate ≤ 1.2 × real ({})", sig3(1.2 * f.footskate)),
+            Box::new(|x: &BenchRow| judged(sig3(x.footskate), x.footskate <= 1.2 * f.footskate)),
+        ),
+        (
+            format!("Jitter ≤ 1.2 × real ({})", sig3(1.2 * f.jitter)),
+            Box::new(|x: &BenchRow| judged(sig3(x.jitter), x.jitter <= 1.2 * f.jitter)),
+        ),
         (
             format!("KE ≤ {KE_TARGET_M} m at c = 0.85"),
             Box::new(move |x: &BenchRow| if x.method == at_085 { judged(sig3(x.ke), x.ke <= KE_TARGET_M) } else { "-".into() }),

@@ -22,12 +22,7 @@ const LEFT: u16 = 41;
 pub(super) fn draw(app: &App, frame: &mut Frame, area: Rect) {
     let Some(j) = app.selected_job() else {
         let text = format!("No blocking files in {} yet: save a .bvh there (a .toml sidecar beside it is optional).", app.dir.display());
-        frame.render_widget(
-            Paragraph::new(text)
-                .wrap(Wrap { trim: true })
-                .block(pane(" Job ")),
-            area,
-        );
+        frame.render_widget(Paragraph::new(text).wrap(Wrap { trim: true }).block(pane(" Job ")), area);
         return;
     };
     let block = pane(title(app, j, area.width));
@@ -37,11 +32,7 @@ pub(super) fn draw(app: &App, frame: &mut Frame, area: Rect) {
         return error_view(j, frame, inner);
     }
     let mut body = inner;
-    if matches!(
-        j.state,
-        JobState::Running | JobState::Superseded | JobState::Queued
-    ) && body.height > 2
-    {
+    if matches!(j.state, JobState::Running | JobState::Superseded | JobState::Queued) && body.height > 2 {
         let [g, rest] = Layout::vertical([Constraint::Length(1), Constraint::Min(0)]).areas(body);
         progress(j, frame, g);
         body = rest;
@@ -53,15 +44,12 @@ pub(super) fn draw(app: &App, frame: &mut Frame, area: Rect) {
         return;
     };
     let (left, right) = if body.width >= LEFT + 30 {
-        let [l, r] = Layout::horizontal([Constraint::Length(LEFT), Constraint::Min(0)])
-            .spacing(1)
-            .areas(body);
+        let [l, r] = Layout::horizontal([Constraint::Length(LEFT), Constraint::Min(0)]).spacing(1).areas(body);
         (l, Some(r))
     } else {
         (body, None)
     };
-    let [keys_area, quality_area] =
-        Layout::vertical([Constraint::Min(3), Constraint::Length(4)]).areas(left);
+    let [keys_area, quality_area] = Layout::vertical([Constraint::Min(3), Constraint::Length(4)]).areas(left);
     keys_table(app, j, report, frame, keys_area);
     quality(report, &Reference::bench(), frame, quality_area);
     let Some(right) = right else { return };
@@ -69,8 +57,7 @@ pub(super) fn draw(app: &App, frame: &mut Frame, area: Rect) {
     match app.clip() {
         Some(clip) => {
             let chart_h = (right.height * 2 / 5).max(5).min(right.height);
-            let [c, f] =
-                Layout::vertical([Constraint::Length(chart_h), Constraint::Min(0)]).areas(right);
+            let [c, f] = Layout::vertical([Constraint::Length(chart_h), Constraint::Min(0)]).areas(right);
             chart::draw(clip, report, app.selected_key(), frame, c);
             if let Some(key) = key {
                 figure::draw(clip, key, app.selected_key(), frame, f);
@@ -79,12 +66,7 @@ pub(super) fn draw(app: &App, frame: &mut Frame, area: Rect) {
         None => {
             let why = app.clip_error().unwrap_or("the output is not readable yet");
             let text = format!("Motion not shown: {why}");
-            frame.render_widget(
-                Paragraph::new(text)
-                    .wrap(Wrap { trim: true })
-                    .fg(Color::Yellow),
-                right,
-            );
+            frame.render_widget(Paragraph::new(text).wrap(Wrap { trim: true }).fg(Color::Yellow), right);
         }
     }
 }
@@ -93,34 +75,21 @@ pub(super) fn draw(app: &App, frame: &mut Frame, area: Rect) {
 /// length left out when it does not fit in `width`).
 fn title<'a>(app: &App, j: &'a JobSnapshot, width: u16) -> Line<'a> {
     let (symbol, word, style) = state_look(j.state);
-    let mut spans = vec![
-        Span::raw(format!(" {} ", j.file.display())).bold(),
-        Span::styled(format!("{symbol} {word}"), style),
-    ];
+    let mut spans = vec![Span::raw(format!(" {} ", j.file.display())).bold(), Span::styled(format!("{symbol} {word}"), style)];
     if let Some(l) = j.method_label.as_deref().or(j.method.map(|m| m.name())) {
         spans.push(Span::raw(format!(" · {l}")));
     }
     if let Some(s) = j.duration_s {
         spans.push(Span::raw(format!(" · {s:.2} s")));
     }
-    let length = j
-        .report
-        .as_ref()
-        .map(|r| Span::raw(format!(" · {} frames @ {} fps", r.frames, r.fps)).fg(Color::Gray));
+    let length = j.report.as_ref().map(|r| Span::raw(format!(" · {} frames @ {} fps", r.frames, r.fps)).fg(Color::Gray));
     let mut pending = Vec::new();
     if let Some(m) = app.rerun_method(j.id) {
         pending.push(Span::raw(format!(" · r runs {m}")).fg(Color::Yellow));
     }
     if let Some(e) = app.edits(j.id) {
         let n = e.len();
-        pending.push(
-            Span::raw(format!(
-                " · {n} unsaved edit{}",
-                if n == 1 { "" } else { "s" }
-            ))
-            .fg(Color::Yellow)
-            .bold(),
-        );
+        pending.push(Span::raw(format!(" · {n} unsaved edit{}", if n == 1 { "" } else { "s" })).fg(Color::Yellow).bold());
     }
     pending.push(Span::raw(" "));
     let used: usize = spans.iter().chain(&pending).map(Span::width).sum();
@@ -133,10 +102,7 @@ fn title<'a>(app: &App, j: &'a JobSnapshot, width: u16) -> Line<'a> {
 
 fn progress(j: &JobSnapshot, frame: &mut Frame, area: Rect) {
     let (ratio, label) = match (j.state, j.progress) {
-        (JobState::Running, Some(p)) if p.total > 0 => (
-            p.done as f64 / p.total as f64,
-            format!("running: step {} of {}", p.done, p.total),
-        ),
+        (JobState::Running, Some(p)) if p.total > 0 => (p.done as f64 / p.total as f64, format!("running: step {} of {}", p.done, p.total)),
         (JobState::Running, _) => (0.0, "running: starting".to_string()),
         (JobState::Superseded, _) => (0.0, "superseded: a newer save runs next".to_string()),
         _ => (0.0, "queued: waiting for a worker".to_string()),
@@ -151,53 +117,31 @@ fn progress(j: &JobSnapshot, frame: &mut Frame, area: Rect) {
 
 fn error_view(j: &JobSnapshot, frame: &mut Frame, area: Rect) {
     let Some(e) = &j.error else {
-        frame.render_widget(
-            Paragraph::new("failed (no error recorded)").fg(Color::Red),
-            area,
-        );
+        frame.render_widget(Paragraph::new("failed (no error recorded)").fg(Color::Red), area);
         return;
     };
     let label = |s: &'static str| Span::raw(format!("{s:<9}")).fg(Color::DarkGray);
-    let file = e
-        .file
-        .as_ref()
-        .map_or("–".to_string(), |f| f.display().to_string());
+    let file = e.file.as_ref().map_or("–".to_string(), |f| f.display().to_string());
     let line = e.line.map_or("–".to_string(), |l| l.to_string());
     let mut lines = vec![
-        Line::from(
-            Span::raw("✗ This input cannot be detailed; fix it and save again.")
-                .fg(Color::Red)
-                .bold(),
-        ),
+        Line::from(Span::raw("✗ This input cannot be detailed; fix it and save again.").fg(Color::Red).bold()),
         Line::default(),
         Line::from(vec![label("File"), Span::raw(file).bold()]),
         Line::from(vec![label("Line"), Span::raw(line).bold()]),
-        Line::from(vec![
-            label("Message"),
-            Span::raw(e.message.clone()).fg(Color::Red),
-        ]),
+        Line::from(vec![label("Message"), Span::raw(e.message.clone()).fg(Color::Red)]),
         Line::default(),
-        Line::from(vec![
-            label("Also in"),
-            Span::raw(j.error_path.display().to_string()).fg(Color::Gray),
-        ]),
+        Line::from(vec![label("Also in"), Span::raw(j.error_path.display().to_string()).fg(Color::Gray)]),
     ];
     if j.report.is_some() {
-        lines.push(Line::from(vec![
-            label(""),
-            Span::raw("the last good output stays in the output folder").fg(Color::Gray),
-        ]));
+        lines.push(Line::from(vec![label(""), Span::raw("the last good output stays in the output folder").fg(Color::Gray)]));
     }
     frame.render_widget(Paragraph::new(lines).wrap(Wrap { trim: false }), area);
 }
 
 fn keys_table(app: &App, j: &JobSnapshot, report: &Report, frame: &mut Frame, area: Rect) {
     let edits = app.edits(j.id);
-    let header = Row::new(["Key", "Auth", "Det", "Shift", "Tol", "KE m"]).style(
-        Style::new()
-            .fg(Color::DarkGray)
-            .add_modifier(Modifier::BOLD),
-    );
+    let header =
+        Row::new(["Key", "Auth", "Det", "Shift", "Tol", "KE m"]).style(Style::new().fg(Color::DarkGray).add_modifier(Modifier::BOLD));
     let rows = report.keys.iter().enumerate().map(|(i, k)| {
         let shift = match k.shift_frames {
             0 => Span::raw("· 0").fg(Color::Gray),
@@ -231,16 +175,8 @@ fn keys_table(app: &App, j: &JobSnapshot, report: &Report, frame: &mut Frame, ar
     ];
     let title = Line::from(vec![
         Span::raw("Retiming ").bold(),
-        Span::raw(format!(
-            "({} keys, {})",
-            report.keys.len(),
-            if report.keys_from.is_empty() {
-                "keys"
-            } else {
-                &report.keys_from
-            }
-        ))
-        .fg(Color::DarkGray),
+        Span::raw(format!("({} keys, {})", report.keys.len(), if report.keys_from.is_empty() { "keys" } else { &report.keys_from }))
+            .fg(Color::DarkGray),
     ]);
     let table = Table::new(rows, widths)
         .header(header)
@@ -254,15 +190,8 @@ fn keys_table(app: &App, j: &JobSnapshot, report: &Report, frame: &mut Frame, ar
 fn quality(report: &Report, real: &Reference, frame: &mut Frame, area: Rect) {
     let n = report.keys.len();
     let ke = (n > 0).then(|| report.keys.iter().map(|k| k.key_error_m).sum::<f64>() / n as f64);
-    let show = |v: Option<f64>, digits: usize| {
-        v.filter(|v| v.is_finite())
-            .map_or("–".to_string(), |v| format!("{v:.digits$}"))
-    };
-    let row = |name: &'static str,
-               clip: Option<f64>,
-               reference: Option<f64>,
-               digits: usize,
-               unit: &'static str| {
+    let show = |v: Option<f64>, digits: usize| v.filter(|v| v.is_finite()).map_or("–".to_string(), |v| format!("{v:.digits$}"));
+    let row = |name: &'static str, clip: Option<f64>, reference: Option<f64>, digits: usize, unit: &'static str| {
         Line::from(vec![
             Span::raw(format!("{name:<10}")),
             Span::raw(format!("{:>8}", show(clip, digits))).bold(),
@@ -276,20 +205,8 @@ fn quality(report: &Report, real: &Reference, frame: &mut Frame, area: Rect) {
             Span::raw("    clip").fg(Color::DarkGray),
             Span::raw(" real mocap").fg(Color::DarkGray),
         ]),
-        row(
-            "FootSkate",
-            Some(report.metrics.foot_skate),
-            real.foot_skate,
-            3,
-            "",
-        ),
-        row(
-            "Jitter",
-            Some(report.metrics.jitter),
-            real.jitter,
-            1,
-            "m/s³",
-        ),
+        row("FootSkate", Some(report.metrics.foot_skate), real.foot_skate, 3, ""),
+        row("Jitter", Some(report.metrics.jitter), real.jitter, 1, "m/s³"),
         row("KE", ke, real.key_error_m, 3, "m"),
     ];
     frame.render_widget(Paragraph::new(lines), area);

@@ -41,20 +41,12 @@ pub(super) fn draw(clip: &Clip, key: &KeyReport, index: usize, frame: &mut Frame
     if inner.width < 8 || inner.height < 3 {
         return;
     }
-    let (authored, detailed) = (
-        clip.authored_pose(key.authored_frame),
-        clip.detailed_pose(key.detailed_frame),
-    );
+    let (authored, detailed) = (clip.authored_pose(key.authored_frame), clip.detailed_pose(key.detailed_frame));
     if authored.len() < NUM_JOINTS || detailed.len() < NUM_JOINTS {
         return;
     }
     let yaw = heading(clip, key.authored_frame);
-    let views = [
-        front(&authored, yaw),
-        front(&detailed, yaw),
-        side(&authored, yaw),
-        side(&detailed, yaw),
-    ];
+    let views = [front(&authored, yaw), front(&detailed, yaw), side(&authored, yaw), side(&detailed, yaw)];
     let floor = clip.floor_cm;
     // One scale on both axes: the taller of the poses' height and the widest pose must fit.
     let all = || views.iter().flat_map(|v| v.iter());
@@ -65,30 +57,16 @@ pub(super) fn draw(clip: &Clip, key: &KeyReport, index: usize, frame: &mut Frame
     let cm_per_dot = ((high - low) / dots_y).max(2.0 * half_width / (dots_x / 4.0));
     let (width, height) = (dots_x * cm_per_dot, dots_y * cm_per_dot);
     let panel = width / 4.0;
-    let canvas = Canvas::default()
-        .marker(Marker::Braille)
-        .x_bounds([0.0, width])
-        .y_bounds([low, low + height])
-        .paint(move |ctx| {
-            for (i, view) in views.iter().enumerate() {
-                let x0 = panel * i as f64;
-                ctx.draw(&Segment::new(
-                    x0 + panel * 0.08,
-                    floor,
-                    x0 + panel * 0.92,
-                    floor,
-                    FLOOR,
-                ));
-                let colors = if i % 2 == 0 { AUTHORED } else { DETAILED };
-                bones(ctx, view, x0 + panel / 2.0, colors);
-            }
-            ctx.print(0.0, low + height, Span::raw("front").fg(Color::DarkGray));
-            ctx.print(
-                2.0 * panel,
-                low + height,
-                Span::raw("side").fg(Color::DarkGray),
-            );
-        });
+    let canvas = Canvas::default().marker(Marker::Braille).x_bounds([0.0, width]).y_bounds([low, low + height]).paint(move |ctx| {
+        for (i, view) in views.iter().enumerate() {
+            let x0 = panel * i as f64;
+            ctx.draw(&Segment::new(x0 + panel * 0.08, floor, x0 + panel * 0.92, floor, FLOOR));
+            let colors = if i % 2 == 0 { AUTHORED } else { DETAILED };
+            bones(ctx, view, x0 + panel / 2.0, colors);
+        }
+        ctx.print(0.0, low + height, Span::raw("front").fg(Color::DarkGray));
+        ctx.print(2.0 * panel, low + height, Span::raw("side").fg(Color::DarkGray));
+    });
     frame.render_widget(canvas, inner);
 }
 
@@ -96,42 +74,22 @@ pub(super) fn draw(clip: &Clip, key: &KeyReport, index: usize, frame: &mut Frame
 fn bones(ctx: &mut Context, pose: &Flat, cx: f64, (right, left): (Color, Color)) {
     for (parent, child) in bone_list() {
         let (a, b) = (pose[parent], pose[child]);
-        let is_left = CANONICAL[if child < NUM_JOINTS { child } else { parent }]
-            .name
-            .starts_with('l');
-        ctx.draw(&Segment::new(
-            cx + a.0,
-            a.1,
-            cx + b.0,
-            b.1,
-            if is_left { left } else { right },
-        ));
+        let is_left = CANONICAL[if child < NUM_JOINTS { child } else { parent }].name.starts_with('l');
+        ctx.draw(&Segment::new(cx + a.0, a.1, cx + b.0, b.1, if is_left { left } else { right }));
     }
 }
 
 /// (from, to) point indices of every bone: parent -> joint, then joint -> its End Site (the End
 /// Sites follow the 19 joints in `world_points`, in joint order).
 fn bone_list() -> impl Iterator<Item = (usize, usize)> {
-    let bones = CANONICAL
-        .iter()
-        .enumerate()
-        .filter_map(|(i, c)| c.parent.map(|p| (p, i)));
-    let ends = CANONICAL
-        .iter()
-        .enumerate()
-        .filter(|(_, c)| c.end_site.is_some())
-        .enumerate()
-        .map(|(k, (i, _))| (i, NUM_JOINTS + k));
+    let bones = CANONICAL.iter().enumerate().filter_map(|(i, c)| c.parent.map(|p| (p, i)));
+    let ends = CANONICAL.iter().enumerate().filter(|(_, c)| c.end_site.is_some()).enumerate().map(|(k, (i, _))| (i, NUM_JOINTS + k));
     bones.chain(ends)
 }
 
 /// Heading of the hip at `frame` of the blocking: the yaw (radians about Y) of its forward +Z.
 fn heading(clip: &Clip, frame: usize) -> f64 {
-    let Some(rot) = clip
-        .blocking
-        .rot
-        .get(frame.min(clip.blocking.len().saturating_sub(1)))
-    else {
+    let Some(rot) = clip.blocking.rot.get(frame.min(clip.blocking.len().saturating_sub(1))) else {
         return 0.0;
     };
     let f = mat_vec(&rot[0], [0.0, 0.0, 1.0]);

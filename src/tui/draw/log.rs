@@ -25,10 +25,7 @@ pub(super) fn draw(app: &App, frame: &mut Frame, area: Rect) {
                 Level::Warn => Style::new().fg(Color::Yellow),
                 Level::Error => Style::new().fg(Color::Red).bold(),
             };
-            Line::from(vec![
-                Span::raw(format!("{:02}:{:02} ", t / 60, t % 60)).fg(Color::DarkGray),
-                Span::styled(l.text.as_str(), style),
-            ])
+            Line::from(vec![Span::raw(format!("{:02}:{:02} ", t / 60, t % 60)).fg(Color::DarkGray), Span::styled(l.text.as_str(), style)])
         })
         .collect();
     frame.render_widget(Paragraph::new(lines).block(block), area);

@@ -49,35 +49,22 @@ pub fn draw(app: &App, frame: &mut Frame) {
 
 /// A pane: a title in a rule along its top.
 pub(crate) fn pane<'a>(title: impl Into<Line<'a>>) -> Block<'a> {
-    Block::new()
-        .borders(Borders::TOP)
-        .border_style(Style::new().fg(Color::DarkGray))
-        .title(title.into())
+    Block::new().borders(Borders::TOP).border_style(Style::new().fg(Color::DarkGray)).title(title.into())
 }
 
 fn title_line(app: &App, frame: &mut Frame, area: Rect) {
     let count = |s: JobState| app.jobs.iter().filter(|j| j.state == s).count();
     let (running, failed) = (count(JobState::Running), count(JobState::Failed));
-    let mut right = vec![Span::raw(format!(
-        "{} job{}",
-        app.jobs.len(),
-        if app.jobs.len() == 1 { "" } else { "s" }
-    ))];
+    let mut right = vec![Span::raw(format!("{} job{}", app.jobs.len(), if app.jobs.len() == 1 { "" } else { "s" }))];
     if running > 0 {
         right.push(Span::raw(format!(" · {running} running")).fg(Color::Cyan));
     }
     if failed > 0 {
-        right.push(
-            Span::raw(format!(" · {failed} failed"))
-                .fg(Color::Red)
-                .bold(),
-        );
+        right.push(Span::raw(format!(" · {failed} failed")).fg(Color::Red).bold());
     }
     right.push(Span::raw(" "));
     let right = Line::from(right);
-    let [left_area, right_area] =
-        Layout::horizontal([Constraint::Min(0), Constraint::Length(right.width() as u16)])
-            .areas(area);
+    let [left_area, right_area] = Layout::horizontal([Constraint::Min(0), Constraint::Length(right.width() as u16)]).areas(area);
     let left = Line::from(vec![
         Span::raw(" unblock watch ").bold().reversed(),
         Span::raw(format!(" {} -> {}", app.dir.display(), app.out.display())).fg(Color::Gray),
@@ -93,11 +80,7 @@ fn help_line(app: &App, frame: &mut Frame, area: Rect) {
     };
     let mut spans = vec![Span::raw(" ")];
     for b in BINDINGS.iter().filter(|b| shown.contains(&b.keys)) {
-        let short = if b.keys == "↑↓/jk" && app.focus() == Focus::Keys {
-            "key"
-        } else {
-            b.short
-        };
+        let short = if b.keys == "↑↓/jk" && app.focus() == Focus::Keys { "key" } else { b.short };
         spans.push(Span::raw(b.keys).bold().fg(Color::Yellow));
         spans.push(Span::raw(format!(" {short}  ")).fg(Color::Gray));
     }
@@ -107,18 +90,8 @@ fn help_line(app: &App, frame: &mut Frame, area: Rect) {
 fn help_page(frame: &mut Frame, area: Rect) {
     let w = area.width.saturating_sub(4).min(76);
     let h = (BINDINGS.len() as u16 + 4).min(area.height.saturating_sub(2));
-    let popup = Rect {
-        x: area.x + (area.width - w) / 2,
-        y: area.y + (area.height - h) / 2,
-        width: w,
-        height: h,
-    };
-    let rows = BINDINGS.iter().map(|b| {
-        Row::new([
-            Span::raw(b.keys).bold().fg(Color::Yellow),
-            Span::raw(b.what),
-        ])
-    });
+    let popup = Rect { x: area.x + (area.width - w) / 2, y: area.y + (area.height - h) / 2, width: w, height: h };
+    let rows = BINDINGS.iter().map(|b| Row::new([Span::raw(b.keys).bold().fg(Color::Yellow), Span::raw(b.what)]));
     let table = Table::new(rows, [Constraint::Length(8), Constraint::Fill(1)])
         .block(
             Block::bordered()
