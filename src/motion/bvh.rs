@@ -132,6 +132,38 @@ pub enum BvhError {
 }
 
 impl Bvh {
+    /// Local rotation and translation of every joint at `frame`; `translation(j)` says whether
+    /// joint j's position channels replace its OFFSET (else they are added to it). The one place
+    /// channels become a pose: [`crate::motion::pose::bvh_local_pose`] applies the file's reading.
+    pub(crate) fn local_pose_with(&self, frame: usize, translation: impl Fn(usize) -> bool) -> (Vec<[[f64; 3]; 3]>, Vec<[f64; 3]>) {
+        use crate::motion::kinematics::{euler_to_mat, IDENTITY};
+        let row = self.frame(frame);
+        let mut rots = Vec::with_capacity(self.joints.len());
+        let mut trans = Vec::with_capacity(self.joints.len());
+        for (i, j) in self.joints.iter().enumerate() {
+            let replace = translation(i);
+            let mut t = j.offset;
+            let mut angles = [0.0; 3];
+            let mut k = 0;
+            for (c, ch) in j.channels.iter().enumerate() {
+                let v = row[j.first_channel + c];
+                if ch.is_rotation() {
+                    if k < 3 {
+                        angles[k] = v;
+                    }
+                    k += 1;
+                } else if replace {
+                    t[ch.axis()] = v;
+                } else {
+                    t[ch.axis()] += v;
+                }
+            }
+            rots.push(j.rotation_order().map_or(IDENTITY, |order| euler_to_mat(order, angles)));
+            trans.push(t);
+        }
+        (rots, trans)
+    }
+
     pub fn num_frames(&self) -> usize {
         self.motion.len().checked_div(self.num_channels).unwrap_or(0)
     }
@@ -307,32 +339,9 @@ pub fn detect_position_reading(bvh: &Bvh) -> PositionReading {
 /// Joint positions at frame 0 when the root `root`'s position channels are read as `reading`
 /// (every other joint's as the offset reading: only the root is in question here).
 fn frame0_positions(bvh: &Bvh, reading: PositionReading, root: usize) -> Vec<[f64; 3]> {
-    use crate::motion::kinematics::{euler_to_mat, forward_kinematics, IDENTITY};
-    let row = bvh.frame(0);
-    let mut rots = Vec::with_capacity(bvh.joints.len());
-    let mut trans = Vec::with_capacity(bvh.joints.len());
-    for (i, j) in bvh.joints.iter().enumerate() {
-        let mut t = j.offset;
-        let mut angles = [0.0; 3];
-        let mut k = 0;
-        for (c, ch) in j.channels.iter().enumerate() {
-            let v = row[j.first_channel + c];
-            if ch.is_rotation() {
-                if k < 3 {
-                    angles[k] = v;
-                }
-                k += 1;
-            } else if i == root && reading == PositionReading::Translation {
-                t[ch.axis()] = v;
-            } else {
-                t[ch.axis()] += v;
-            }
-        }
-        rots.push(j.rotation_order().map_or(IDENTITY, |order| euler_to_mat(order, angles)));
-        trans.push(t);
-    }
+    let (rots, trans) = bvh.local_pose_with(0, |j| j == root && reading == PositionReading::Translation);
     let parents: Vec<Option<usize>> = bvh.joints.iter().map(|j| j.parent).collect();
-    forward_kinematics(&parents, &rots, &trans).1
+    crate::motion::kinematics::forward_kinematics(&parents, &rots, &trans).1
 }
 
 fn clean_zero(v: f64) -> f64 {

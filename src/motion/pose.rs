@@ -4,36 +4,12 @@
 //! position channels are translations ([`PositionReading::Translation`]), the channels alone.
 
 use crate::motion::bvh::{Bvh, PositionReading};
-use crate::motion::kinematics::{euler_to_mat, forward_kinematics, mat_to_euler, Mat3, Vec3, IDENTITY};
+use crate::motion::kinematics::{forward_kinematics, mat_to_euler, Mat3, Vec3};
 
 /// Local rotation and translation of every joint of a BVH at one frame.
 pub fn bvh_local_pose(bvh: &Bvh, frame: usize) -> (Vec<Mat3>, Vec<Vec3>) {
-    let row = bvh.frame(frame);
     let translation = bvh.position_reading == PositionReading::Translation;
-    let mut rots = Vec::with_capacity(bvh.joints.len());
-    let mut trans = Vec::with_capacity(bvh.joints.len());
-    for j in &bvh.joints {
-        let mut t = j.offset;
-        let mut angles = [0.0; 3];
-        let mut k = 0;
-        for (c, ch) in j.channels.iter().enumerate() {
-            let v = row[j.first_channel + c];
-            if ch.is_rotation() {
-                angles[k] = v;
-                k += 1;
-            } else if translation {
-                t[ch.axis()] = v;
-            } else {
-                t[ch.axis()] += v;
-            }
-        }
-        rots.push(match j.rotation_order() {
-            Some(order) => euler_to_mat(order, angles),
-            None => IDENTITY,
-        });
-        trans.push(t);
-    }
-    (rots, trans)
+    bvh.local_pose_with(frame, |_| translation)
 }
 
 /// Writes local rotations (and translations for joints with position channels) into a BVH frame.
