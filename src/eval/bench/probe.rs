@@ -7,10 +7,12 @@
 //! small t, x_t is nearly x₀ and a good denoiser returns it (energy ratio ≈ 1, MSE ≈ 0); a
 //! denoiser that already loses motion there (ratio < 1) smooths whatever sampler runs it.
 //!
-//!     x_t = √ᾱ_t · x₀ + √(1 − ᾱ_t) · ε          (q_sample; ε shared by R and U)
-//!     x̂₀ᴿ = R(x_t, t, X),  x̂₀ᵁ = U(x_t, t, ∅)     (X: 2–10 random keys of x₀, ±0.25 s, linear,
-//!                                               as in training: `random_key_condition`)
-//!     energy(x) = mean_f ‖x[f+1] − x[f]‖₂        (normalised features)
+//! ```text
+//! x_t = √ᾱ_t · x₀ + √(1 − ᾱ_t) · ε          (q_sample; ε shared by R and U)
+//! x̂₀ᴿ = R(x_t, t, X),  x̂₀ᵁ = U(x_t, t, ∅)     (X: 2–10 random keys of x₀, ±0.25 s, linear,
+//!                                           as in training: `random_key_condition`)
+//! energy(x) = mean_f ‖x[f+1] − x[f]‖₂        (normalised features)
+//! ```
 //!
 //! Deterministic: window i's condition and noise come from `ChaCha8Rng`s seeded with (seed, i).
 
