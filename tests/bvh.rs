@@ -185,29 +185,7 @@ fn parse_warn(text: &str, name: &str) -> (Bvh, Vec<String>) {
     Bvh::parse_with_warnings(text.as_bytes(), Path::new(name)).unwrap_or_else(|e| panic!("{name}: {e}"))
 }
 
-/// A small valid file: root with 6 channels, two joints, an End Site, 3 frames (lines 16-18).
-const SMALL: &str = "HIERARCHY
-ROOT Hips
-{
-\tOFFSET 0 0 0
-\tCHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation
-\tJOINT Spine
-\t{
-\t\tOFFSET 0 10 0
-\t\tCHANNELS 3 Zrotation Xrotation Yrotation
-\t\tEnd Site
-\t\t{
-\t\t\tOFFSET 0 5 0
-\t\t}
-\t}
-}
-MOTION
-Frames: 3
-Frame Time: 0.0333333
-0 90 0 0 0 0 1 2 3
-0.5 90 0 1 0 0 4 5 6
-1 90 0 2 0 0 7 8 9
-";
+use common::SMALL_BVH as SMALL;
 // Line numbers of SMALL (1-based): 2 ROOT, 5 root CHANNELS, 6 JOINT, 9 CHANNELS, 16 MOTION,
 // 17 Frames, 18 Frame Time, 19-21 frames 0-2.
 

@@ -30,28 +30,7 @@ const ORIGIN: &str = "fuzz/case.bvh";
 /// Frames kept of each mocap seed: enough for every motion path, small enough for 10 000 cases.
 const SEED_FRAMES: usize = 20;
 
-const SMALL: &str = "HIERARCHY
-ROOT Hips
-{
-\tOFFSET 0 0 0
-\tCHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation
-\tJOINT Spine
-\t{
-\t\tOFFSET 0 10 0
-\t\tCHANNELS 3 Zrotation Xrotation Yrotation
-\t\tEnd Site
-\t\t{
-\t\t\tOFFSET 0 5 0
-\t\t}
-\t}
-}
-MOTION
-Frames: 3
-Frame Time: 0.0333333
-0 90 0 0 0 0 1 2 3
-0.5 90 0 1 0 0 4 5 6
-1 90 0 2 0 0 7 8 9
-";
+use common::SMALL_BVH as SMALL;
 
 /// What other tools write: lowercase keywords, names with spaces and colons, a leaf JOINT with no
 /// End Site, an End Site beside child joints, E-notation, CRLF, one extra frame line.

@@ -58,3 +58,27 @@ pub fn synthetic_motion(take: u64, frames: usize, fps: f64) -> CanonicalMotion {
     }
     CanonicalMotion { fps, rot, root }
 }
+
+/// A small valid file: root with 6 channels, two joints, an End Site, 3 frames (tests/bvh.rs and the fuzz suite's seed).
+pub const SMALL_BVH: &str = "HIERARCHY
+ROOT Hips
+{
+\tOFFSET 0 0 0
+\tCHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation
+\tJOINT Spine
+\t{
+\t\tOFFSET 0 10 0
+\t\tCHANNELS 3 Zrotation Xrotation Yrotation
+\t\tEnd Site
+\t\t{
+\t\t\tOFFSET 0 5 0
+\t\t}
+\t}
+}
+MOTION
+Frames: 3
+Frame Time: 0.0333333
+0 90 0 0 0 0 1 2 3
+0.5 90 0 1 0 0 4 5 6
+1 90 0 2 0 0 7 8 9
+";
