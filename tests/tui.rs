@@ -77,29 +77,7 @@ fn key(c: char) -> Action {
 
 fn snapshot(id: u64, file: &str, state: JobState, dir: &Path) -> JobSnapshot {
     let out = dir.join("detailed").join(file);
-    JobSnapshot {
-        id,
-        file: file.into(),
-        input: dir.join(file),
-        output: out.clone(),
-        report_path: out.with_extension("report.json"),
-        error_path: out.with_extension("error.txt"),
-        state,
-        progress: None,
-        method: None,
-        method_label: None,
-        request: DetailRequest::default(),
-        runs: 0,
-        changed_at: None,
-        queued_at: None,
-        started_at: None,
-        finished_at: None,
-        duration_s: None,
-        content_hash: None,
-        report: None,
-        error: None,
-        input_present: true,
-    }
+    JobSnapshot { state, ..JobSnapshot::new(id, file.into(), dir.join(file), out, DetailRequest::default()) }
 }
 
 /// A report of kick.bvh's five keys (frames 0, 12, 20, 32, 46), as the daemon would write it.

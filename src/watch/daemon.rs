@@ -809,27 +809,11 @@ impl Coordinator {
         let recorded = Recorded::read(&output);
         let report = recorded.report.clone();
         let snapshot = JobSnapshot {
-            id,
-            file: rel.clone(),
-            input: key.to_path_buf(),
-            output: output.clone(),
-            report_path: crate::detail::report_path(&output),
-            error_path: error_path(&output),
-            state: JobState::Queued,
-            progress: None,
             method: report.as_ref().and_then(|r| r.method.parse().ok()),
             method_label: report.as_ref().map(|r| r.method_label.clone()),
-            request: self.request.clone(),
-            runs: 0,
-            changed_at: None,
-            queued_at: None,
-            started_at: None,
-            finished_at: None,
-            duration_s: None,
-            content_hash: None,
             report,
             error: recorded.error.as_ref().map(|(e, _)| e.clone()),
-            input_present: true,
+            ..JobSnapshot::new(id, rel.clone(), key.to_path_buf(), output.clone(), self.request.clone())
         };
         lock(&self.shared.jobs).insert(id, snapshot);
         let job = Job {

@@ -178,6 +178,36 @@ pub struct JobSnapshot {
     pub input_present: bool,
 }
 
+impl JobSnapshot {
+    /// A queued job that has not run: `file` relative to the watched folder, `input` and `output`
+    /// its paths (the report and error file sit beside the output).
+    pub fn new(id: JobId, file: PathBuf, input: PathBuf, output: PathBuf, request: DetailRequest) -> JobSnapshot {
+        JobSnapshot {
+            id,
+            file,
+            input,
+            report_path: crate::detail::report_path(&output),
+            error_path: crate::watch::error_path(&output),
+            output,
+            state: JobState::Queued,
+            progress: None,
+            method: None,
+            method_label: None,
+            request,
+            runs: 0,
+            changed_at: None,
+            queued_at: None,
+            started_at: None,
+            finished_at: None,
+            duration_s: None,
+            content_hash: None,
+            report: None,
+            error: None,
+            input_present: true,
+        }
+    }
+}
+
 /// Why a job was queued.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
