@@ -13,15 +13,13 @@
 //!
 //!     UNBLOCK_FUZZ_CASES=200000 cargo test --release --test bvh_fuzz -- --nocapture
 
-use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::Instant;
 
-use proptest::prelude::*;
-use proptest::test_runner::{Config as ProptestConfig, RngSeed, TestCaseError, TestRunner};
 use unblock::motion::bvh::Bvh;
 
+use common::fuzz::{self, Vocabulary};
 use common::mocap_dir;
 mod common;
 
@@ -128,151 +126,7 @@ const INSERTIONS: &[&[u8]] = &[
     b"\nkeys 1 2\n",
 ];
 
-#[derive(Clone, Debug)]
-enum Mutation {
-    FlipByte {
-        at: usize,
-        bits: u8,
-    },
-    DeleteLine {
-        line: usize,
-    },
-    DuplicateLine {
-        line: usize,
-    },
-    /// Moves a line elsewhere: CHANNELS before OFFSET, an End Site after the children, a frame line in the header.
-    MoveLine {
-        line: usize,
-        to: usize,
-    },
-    /// Replaces the `word`-th word (of the header only, where the structure is, when `in_header`).
-    ReplaceWord {
-        word: usize,
-        in_header: bool,
-        with: &'static str,
-    },
-    Truncate {
-        at: usize,
-    },
-    Insert {
-        at: usize,
-        what: &'static [u8],
-    },
-    LineEndings {
-        crlf: bool,
-    },
-}
-
-fn mutation() -> impl Strategy<Value = Mutation> {
-    prop_oneof![
-        1 => (any::<usize>(), 1u8..=255).prop_map(|(at, bits)| Mutation::FlipByte { at, bits }),
-        1 => any::<usize>().prop_map(|line| Mutation::DeleteLine { line }),
-        1 => any::<usize>().prop_map(|line| Mutation::DuplicateLine { line }),
-        1 => (any::<usize>(), any::<usize>()).prop_map(|(line, to)| Mutation::MoveLine { line, to }),
-        3 => (any::<usize>(), any::<bool>(), prop::sample::select(REPLACEMENTS)).prop_map(|(word, in_header, with)| Mutation::ReplaceWord { word, in_header, with }),
-        1 => any::<usize>().prop_map(|at| Mutation::Truncate { at }),
-        // Half the insertions at the very start, where a byte-order mark goes.
-        2 => (prop_oneof![Just(0usize), any::<usize>()], prop::sample::select(INSERTIONS)).prop_map(|(at, what)| Mutation::Insert { at, what }),
-        1 => any::<bool>().prop_map(|crlf| Mutation::LineEndings { crlf }),
-    ]
-}
-
-/// Byte ranges of the lines of `text`, line break included.
-fn line_ranges(text: &[u8]) -> Vec<std::ops::Range<usize>> {
-    let mut out = Vec::new();
-    let mut start = 0;
-    for (i, &b) in text.iter().enumerate() {
-        if b == b'\n' {
-            out.push(start..i + 1);
-            start = i + 1;
-        }
-    }
-    if start < text.len() {
-        out.push(start..text.len());
-    }
-    out
-}
-
-/// Byte ranges of the whitespace-separated words of `text`.
-fn word_ranges(text: &[u8]) -> Vec<std::ops::Range<usize>> {
-    let mut out = Vec::new();
-    let mut start = None;
-    for (i, &b) in text.iter().enumerate() {
-        match (b.is_ascii_whitespace(), start) {
-            (false, None) => start = Some(i),
-            (true, Some(s)) => {
-                out.push(s..i);
-                start = None;
-            }
-            _ => {}
-        }
-    }
-    if let Some(s) = start {
-        out.push(s..text.len());
-    }
-    out
-}
-
-fn apply(text: &mut Vec<u8>, m: &Mutation) {
-    match *m {
-        Mutation::FlipByte { at, bits } if !text.is_empty() => {
-            let i = at % text.len();
-            text[i] ^= bits;
-        }
-        Mutation::DeleteLine { line } | Mutation::DuplicateLine { line } => {
-            let lines = line_ranges(text);
-            if lines.is_empty() {
-                return;
-            }
-            let r = lines[line % lines.len()].clone();
-            if matches!(m, Mutation::DeleteLine { .. }) {
-                text.drain(r);
-            } else {
-                let copy = text[r.clone()].to_vec();
-                text.splice(r.start..r.start, copy);
-            }
-        }
-        Mutation::MoveLine { line, to } => {
-            let lines = line_ranges(text);
-            if lines.is_empty() {
-                return;
-            }
-            let moved: Vec<u8> = text.drain(lines[line % lines.len()].clone()).collect();
-            let rest = line_ranges(text);
-            let at = rest.get(to % (rest.len() + 1)).map_or(text.len(), |r| r.start);
-            text.splice(at..at, moved);
-        }
-        Mutation::ReplaceWord { word, in_header, with } => {
-            let header_end = if in_header { find(text, b"Frame Time").map_or(text.len(), |i| i + 10) } else { text.len() };
-            let words: Vec<_> = word_ranges(text).into_iter().filter(|w| w.end <= header_end).collect();
-            if !words.is_empty() {
-                text.splice(words[word % words.len()].clone(), with.bytes());
-            }
-        }
-        Mutation::Truncate { at } => text.truncate(at % (text.len() + 1)),
-        Mutation::Insert { at, what } => {
-            let i = at % (text.len() + 1);
-            text.splice(i..i, what.iter().copied());
-        }
-        Mutation::LineEndings { crlf } => {
-            let ending: &[u8] = if crlf { b"\r\n" } else { b"\r" };
-            let mut out = Vec::with_capacity(text.len() + text.len() / 8);
-            for &b in text.iter() {
-                match b {
-                    b'\n' => out.extend_from_slice(ending),
-                    b'\r' => {}
-                    _ => out.push(b),
-                }
-            }
-            *text = out;
-        }
-        _ => {}
-    }
-}
-
-fn find(haystack: &[u8], needle: &[u8]) -> Option<usize> {
-    haystack.windows(needle.len()).position(|w| w == needle)
-}
+static BVH: Vocabulary = Vocabulary { words: REPLACEMENTS, insertions: INSERTIONS, header_end: Some(b"Frame Time") };
 
 /// A mocap file cut to its first `frames` frame lines, with `Frames:` to match.
 fn cut_to_frames(text: &str, frames: usize) -> Option<String> {
@@ -329,12 +183,10 @@ fn seeds() -> Vec<(String, Vec<u8>)> {
 /// Inputs the reader accepted, for the summary line (a fuzzer that only sees refusals tests little).
 static ACCEPTED: AtomicUsize = AtomicUsize::new(0);
 
-/// What must hold of any input: no panic; an error names the file; an accepted file is sound and
+/// What must hold of any input (the runner catches panics): an error names the file; an accepted file is sound and
 /// its text reads back to itself.
 fn check(bytes: &[u8]) -> Result<(), String> {
-    let parsed = catch_unwind(AssertUnwindSafe(|| Bvh::parse_with_warnings(bytes, Path::new(ORIGIN))))
-        .map_err(|p| format!("parse panicked: {}", panic_message(&p)))?;
-    let (bvh, warnings) = match parsed {
+    let (bvh, warnings) = match Bvh::parse_with_warnings(bytes, Path::new(ORIGIN)) {
         Err(e) => {
             let message = e.to_string();
             return if message.starts_with(&format!("{ORIGIN}:")) {
@@ -353,7 +205,7 @@ fn check(bytes: &[u8]) -> Result<(), String> {
     if Bvh::parse(bytes, Path::new(ORIGIN)).ok().as_ref() != Some(&bvh) {
         return Err("parse and parse_with_warnings disagree".into());
     }
-    let text = catch_unwind(AssertUnwindSafe(|| bvh.to_text())).map_err(|p| format!("to_text panicked: {}", panic_message(&p)))?;
+    let text = bvh.to_text();
     let back =
         Bvh::parse(text.as_bytes(), Path::new("written.bvh")).map_err(|e| format!("the written text does not parse: {e}\n{text}"))?;
     // Equal but for motion rounded to 6 decimals.
@@ -414,14 +266,6 @@ fn sound(bvh: &Bvh) -> Result<(), String> {
     Ok(())
 }
 
-fn panic_message(p: &Box<dyn std::any::Any + Send>) -> String {
-    p.downcast_ref::<&str>().map(|s| s.to_string()).or_else(|| p.downcast_ref::<String>().cloned()).unwrap_or_default()
-}
-
-fn env_number(name: &str, default: u64) -> u64 {
-    std::env::var(name).ok().map(|v| v.parse().unwrap_or_else(|_| panic!("{name}={v}: not a whole number"))).unwrap_or(default)
-}
-
 #[test]
 fn the_seeds_parse() {
     for (name, text) in seeds() {
@@ -433,40 +277,8 @@ fn the_seeds_parse() {
 #[test]
 fn mutated_bvh_never_panics_and_what_parses_is_sound() {
     let seeds = seeds();
-    let cases = env_number("UNBLOCK_FUZZ_CASES", 10_000) as u32;
-    let config = ProptestConfig {
-        cases,
-        rng_seed: RngSeed::Fixed(env_number("UNBLOCK_FUZZ_SEED", 20250)),
-        failure_persistence: None,
-        ..ProptestConfig::default()
-    };
-    let mut runner = TestRunner::new(config);
     let started = Instant::now();
-    // The panic hook would print every panic caught here while shrinking (the failure message
-    // says it once); other threads' panics still print.
-    let fuzz_thread = std::thread::current().id();
-    let default_hook = std::sync::Arc::new(std::panic::take_hook());
-    let other_threads = default_hook.clone();
-    std::panic::set_hook(Box::new(move |info| {
-        if std::thread::current().id() != fuzz_thread {
-            other_threads(info)
-        }
-    }));
-    // Mostly one or two mutations: more of the mutated files are still BVH, and the soundness
-    // and write-back checks only see those.
-    let mutations = prop_oneof![3 => prop::collection::vec(mutation(), 1), 2 => prop::collection::vec(mutation(), 2), 1 => prop::collection::vec(mutation(), 3..=4)];
-    let result = runner.run(&(0..seeds.len(), mutations), |(seed, mutations)| {
-        let mut bytes = seeds[seed].1.clone();
-        for m in &mutations {
-            apply(&mut bytes, m);
-        }
-        check(&bytes).map_err(|e| TestCaseError::fail(format!("seed {}: {e}\ninput: {:?}", seeds[seed].0, String::from_utf8_lossy(&bytes))))
-    });
-    let _ = std::panic::take_hook();
-    std::panic::set_hook(Box::new(move |info| default_hook(info)));
+    let cases = fuzz::run("UNBLOCK_FUZZ_CASES", 10_000, &seeds, &BVH, |_, bytes| check(bytes));
     let accepted = ACCEPTED.load(Ordering::Relaxed);
     eprintln!("{cases} fuzz cases on {} seeds in {:.1} s, {accepted} accepted", seeds.len(), started.elapsed().as_secs_f64());
-    if let Err(e) = result {
-        panic!("{e}");
-    }
 }

@@ -5,29 +5,19 @@
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
-use tempfile::TempDir;
 use unblock::detail::{self, DetailOptions, Shot};
 use unblock::model::progress::Silent;
 use unblock::model::refine::{MethodParams, SamplerConfig};
 use unblock::model::Prior;
-use unblock::model::{Denoiser, ModelConfig};
 use unblock::motion::bvh::Bvh;
-use unblock::motion::features::FEATURE_DIM;
 use unblock::motion::kinematics::{mat_mul, rotation_angle_deg, transpose};
 use unblock::motion::skeleton::{self, CANONICAL, NUM_JOINTS};
 
+use common::tiny_model;
+mod common;
+
 // ---------------------------------------------------------------------------------------------
 // helpers
-
-/// A tiny freshly initialised model (identity normalisation) saved in a temp dir.
-fn tiny_model() -> TempDir {
-    let dir = tempfile::tempdir().unwrap();
-    let (mut m, _) = Denoiser::fresh(&ModelConfig::tiny(FEATURE_DIM, 60), 0).unwrap();
-    m.meta.norm_mean = vec![0.0; FEATURE_DIM];
-    m.meta.norm_std = vec![1.0; FEATURE_DIM];
-    m.save(dir.path()).unwrap();
-    dir
-}
 
 fn prior(dir: &Path) -> Prior {
     Prior::load(dir).unwrap()

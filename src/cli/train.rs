@@ -55,6 +55,9 @@ pub struct TrainArgs {
     /// Decay of the weights' moving average kept for sampling (0: none).
     #[arg(long, default_value_t = 0.999)]
     pub ema: f64,
+    /// Weight of the jerk (third frame difference) error next to the x0 error.
+    #[arg(long, default_value_t = 0.0)]
+    pub jerk_weight: f32,
     #[arg(long, default_value = ".cache")]
     pub cache: PathBuf,
 }
@@ -71,6 +74,7 @@ fn load(data: &PathBuf, cache: &PathBuf) -> Result<MocapDataset> {
 pub fn train(a: &TrainArgs) -> Result<()> {
     anyhow::ensure!(a.cond_drop.is_finite() && (0.0..=1.0).contains(&a.cond_drop), "--cond-drop must be in [0, 1]");
     anyhow::ensure!(a.ema.is_finite() && (0.0..1.0).contains(&a.ema), "--ema must be in [0, 1)");
+    anyhow::ensure!(a.jerk_weight.is_finite() && a.jerk_weight >= 0.0, "--jerk-weight must be a number ≥ 0");
     anyhow::ensure!(a.lr.is_finite() && a.lr > 0.0, "--lr must be a positive number");
     let data = data_dir(&a.data);
     let ds = load(&data, &a.cache)?;
@@ -88,6 +92,7 @@ pub fn train(a: &TrainArgs) -> Result<()> {
     opts.checkpoint_every = a.checkpoint_every;
     opts.cond_drop = a.cond_drop;
     opts.ema_decay = a.ema;
+    opts.jerk_weight = a.jerk_weight;
     let mut bar = Bar::new("train", Duration::ZERO);
     let summary = trainer::train_with_progress(&ds, &opts, &mut bar)?;
     drop(bar);

@@ -581,7 +581,20 @@ pub fn is_detail_output(file: &Path) -> bool {
     stem.ends_with(".detailed")
 }
 
-/// `out.bvh` -> `out.report.json`.
+/// `out.bvh` -> `out.report.json`. A name that would pass the file-name limit of common file
+/// systems (255 bytes) loses the end of its stem instead, so a legal `--out` name always works.
 pub fn report_path(out: &Path) -> PathBuf {
-    out.with_extension("report.json")
+    const NAME_MAX: usize = 255;
+    const SUFFIX: &str = ".report.json";
+    let report = out.with_extension("report.json");
+    let Some(name) = report.file_name().and_then(|n| n.to_str()) else { return report };
+    if name.len() <= NAME_MAX {
+        return report;
+    }
+    let stem = &name[..name.len() - SUFFIX.len()];
+    let mut keep = NAME_MAX - SUFFIX.len();
+    while !stem.is_char_boundary(keep) {
+        keep -= 1;
+    }
+    report.with_file_name(format!("{}{SUFFIX}", &stem[..keep]))
 }

@@ -1,5 +1,5 @@
 //! Training loop for the denoiser: batches from a [`BatchSource`], diffusion noising,
-//! masked x0 + velocity loss, our own AdamW, CSV log, atomic checkpoints and exact resume.
+//! masked x0 + velocity (+ jerk) loss, our own AdamW, CSV log, atomic checkpoints and exact resume.
 //!
 //! Owns: the data interface ([`Split`], [`Batch`], [`BatchSource`]), [`train`] with its
 //! [`TrainOptions`] / [`TrainSummary`], the [`AdamW`] optimizer (own implementation because
@@ -85,6 +85,11 @@ pub struct TrainOptions {
     pub cond_drop: f32,
     /// Weight of the masked velocity (frame difference) MSE next to the x0 MSE.
     pub velocity_weight: f32,
+    /// Weight of the masked jerk (third frame difference) MSE. White error in x̂₀ costs 20×
+    /// its MSE here and smooth error almost nothing, so this term is what teaches a skip
+    /// parameterisation to cancel the noise it would otherwise pass through (jitter).
+    #[serde(default)]
+    pub jerk_weight: f32,
     /// Decay of the exponential moving average of the weights kept for sampling (saved in
     /// `out_dir/ema/`); 0 keeps none.
     #[serde(default)]
@@ -119,6 +124,7 @@ impl TrainOptions {
             grad_clip: 1.0,
             cond_drop: 0.15,
             velocity_weight: 1.0,
+            jerk_weight: 0.0,
             ema_decay: 0.999,
             seed: 0,
             checkpoint_every: 500,
@@ -318,7 +324,6 @@ struct Prepared {
     /// False when every frame is real: the attention mask can then be skipped.
     has_padding: bool,
     mask_sum: f64,
-    vel_mask_sum: f64,
 }
 
 fn prepare(batch: &Batch, frames: usize, dim: usize, sched: &Schedule, cond_drop: f32, rng: &mut ChaCha8Rng) -> anyhow::Result<Prepared> {
@@ -336,10 +341,6 @@ fn prepare(batch: &Batch, frames: usize, dim: usize, sched: &Schedule, cond_drop
     let x_t = sched.q_sample(&x0, &ts, &noise)?;
     let t = Tensor::from_vec(ts.iter().map(|&v| v as u32).collect::<Vec<_>>(), b, &dev)?;
     let keep = Tensor::from_vec(keep, b, &dev)?;
-    let mut vel_mask_sum = 0.0;
-    for row in batch.mask.chunks(frames) {
-        vel_mask_sum += row.windows(2).map(|w| (w[0] * w[1]) as f64).sum::<f64>();
-    }
     Ok(Prepared {
         x_t,
         t,
@@ -349,24 +350,41 @@ fn prepare(batch: &Batch, frames: usize, dim: usize, sched: &Schedule, cond_drop
         mask,
         has_padding: batch.mask.iter().any(|&m| m == 0.0),
         mask_sum: batch.mask.iter().map(|&m| m as f64).sum(),
-        vel_mask_sum,
     })
 }
 
-/// Masked MSE on x0 plus `velocity_weight` times masked MSE on frame differences.
-fn loss_of(model: &Denoiser, p: &Prepared, velocity_weight: f32) -> candle_core::Result<Tensor> {
+/// Masked MSE on x0, plus `velocity_weight` times the masked MSE of first frame differences
+/// and `jerk_weight` times that of third differences.
+fn loss_of(model: &Denoiser, p: &Prepared, velocity_weight: f32, jerk_weight: f32) -> candle_core::Result<Tensor> {
     let mask = if p.has_padding { Some(&p.mask) } else { None };
     let x0_hat = model.forward_masked(&p.x_t, &p.t, Some(&p.cond), &p.keep, mask)?;
-    let (_, f, d) = p.x0.dims3()?;
-    let m3 = p.mask.unsqueeze(2)?;
-    let x0_loss = ((&x0_hat - &p.x0)?.sqr()?.broadcast_mul(&m3)?.sum_all()? / (p.mask_sum * d as f64).max(1.0))?;
-    if velocity_weight == 0.0 || f < 2 {
-        return Ok(x0_loss);
+    let d = p.x0.dim(2)?;
+    let x0_loss = ((&x0_hat - &p.x0)?.sqr()?.broadcast_mul(&p.mask.unsqueeze(2)?)?.sum_all()? / (p.mask_sum * d as f64).max(1.0))?;
+    let error = (&x0_hat - &p.x0)?;
+    let mut loss = x0_loss;
+    for (order, weight) in [(1, velocity_weight), (3, jerk_weight)] {
+        if weight != 0.0 {
+            loss = (loss + (difference_mse(&error, &p.mask, order)? * weight as f64)?)?;
+        }
     }
-    let vel = |x: &Tensor| -> candle_core::Result<Tensor> { x.narrow(1, 1, f - 1)? - x.narrow(1, 0, f - 1)? };
-    let vm = (p.mask.narrow(1, 1, f - 1)? * p.mask.narrow(1, 0, f - 1)?)?.unsqueeze(2)?;
-    let vel_loss = ((vel(&x0_hat)? - vel(&p.x0)?)?.sqr()?.broadcast_mul(&vm)?.sum_all()? / (p.vel_mask_sum * d as f64).max(1.0))?;
-    x0_loss + (vel_loss * velocity_weight as f64)?
+    Ok(loss)
+}
+
+/// Mean square of the `order`-th frame difference of `error` [b, f, d], over runs of
+/// `order + 1` frames that are all real (mask [b, f]); zero when the window is too short.
+fn difference_mse(error: &Tensor, mask: &Tensor, order: usize) -> candle_core::Result<Tensor> {
+    let (_, f, d) = error.dims3()?;
+    if f <= order {
+        return Tensor::zeros((), error.dtype(), error.device());
+    }
+    let (mut diff, mut valid) = (error.clone(), mask.clone());
+    for k in 0..order {
+        let n = f - k - 1;
+        diff = (diff.narrow(1, 1, n)? - diff.narrow(1, 0, n)?)?;
+        valid = (valid.narrow(1, 1, n)? * valid.narrow(1, 0, n)?)?;
+    }
+    let count = (valid.sum_all()?.to_scalar::<f32>()? as f64 * d as f64).max(1.0);
+    diff.sqr()?.broadcast_mul(&valid.unsqueeze(2)?)?.sum_all()? / count
 }
 
 /// Keeps freed buffers in the heap instead of returning them to the OS.
@@ -418,7 +436,7 @@ fn evaluate(model: &Denoiser, source: &dyn BatchSource, opts: &TrainOptions, sch
     for _ in 0..opts.eval_batches {
         let batch = source.sample(&mut rng, opts.batch_size, Split::Test);
         let p = prepare(&batch, source.window_len(), source.feature_dim(), sched, opts.cond_drop, &mut rng)?;
-        total += loss_of(model, &p, opts.velocity_weight)?.to_scalar::<f32>()? as f64;
+        total += loss_of(model, &p, opts.velocity_weight, opts.jerk_weight)?.to_scalar::<f32>()? as f64;
     }
     Ok(total / opts.eval_batches as f64)
 }
@@ -570,7 +588,7 @@ pub fn train_with_progress(
         let mut rng = step_rng(opts.seed, s);
         let batch = source.sample(&mut rng, opts.batch_size, Split::Train);
         let p = prepare(&batch, frames, dim, &sched, opts.cond_drop, &mut rng)?;
-        let loss = loss_of(&model, &p, opts.velocity_weight)?;
+        let loss = loss_of(&model, &p, opts.velocity_weight, opts.jerk_weight)?;
         let loss_v = loss.to_scalar::<f32>()? as f64;
         if !loss_v.is_finite() {
             bail!("loss became {loss_v} at step {s}");
@@ -766,7 +784,7 @@ pub fn measure_speed(cfg: &ModelConfig, reps: usize) -> anyhow::Result<SpeedRepo
     for i in 0..=train_reps {
         let t0 = Instant::now();
         let p = prepare(&batch, f, d, &sched, 0.15, &mut rng)?;
-        let loss = loss_of(&model, &p, 1.0)?;
+        let loss = loss_of(&model, &p, 1.0, 0.0)?;
         let grads = loss.backward()?;
         opt.step(&grads, 1e-4, 0.01, 1.0)?;
         if i > 0 {

@@ -1,6 +1,8 @@
 //! Helpers shared by the integration tests.
 #![allow(dead_code)]
 
+pub mod fuzz;
+
 use std::path::{Path, PathBuf};
 
 use rand::{Rng, SeedableRng};
@@ -82,3 +84,14 @@ Frame Time: 0.0333333
 0.5 90 0 1 0 0 4 5 6
 1 90 0 2 0 0 7 8 9
 ";
+
+/// A tiny freshly initialised model (identity normalisation) saved in a temp dir.
+pub fn tiny_model() -> tempfile::TempDir {
+    use unblock::model::{Denoiser, ModelConfig};
+    let dir = tempfile::tempdir().unwrap();
+    let (mut m, _) = Denoiser::fresh(&ModelConfig::tiny(unblock::motion::features::FEATURE_DIM, 60), 0).unwrap();
+    m.meta.norm_mean = vec![0.0; unblock::motion::features::FEATURE_DIM];
+    m.meta.norm_std = vec![1.0; unblock::motion::features::FEATURE_DIM];
+    m.save(dir.path()).unwrap();
+    dir
+}
