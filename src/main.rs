@@ -29,8 +29,29 @@ enum Command {
     WatchBench(cli::watch::WatchBenchArgs),
 }
 
+/// `unblock detail … | head` should stop quietly when the reader goes away, as other Unix
+/// tools do; Rust ignores SIGPIPE, and `println!` then panics on the broken pipe.
+fn restore_default_sigpipe() {
+    #[cfg(unix)]
+    {
+        extern "C" {
+            fn signal(signum: std::os::raw::c_int, handler: usize) -> usize;
+        }
+        const SIGPIPE: std::os::raw::c_int = 13;
+        const SIG_DFL: usize = 0;
+        // SAFETY: installs the default disposition for one signal before any thread starts.
+        unsafe {
+            signal(SIGPIPE, SIG_DFL);
+        }
+    }
+}
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
+    // The daemon keeps running (and logging to its file) whatever happens to its terminal.
+    if !matches!(cli.command, Command::Watch(_)) {
+        restore_default_sigpipe();
+    }
     let training = matches!(cli.command, Command::Train(_) | Command::TrainEncoder(_));
     // Sampling runs batch-1/2 forwards, where splitting matmuls over threads costs more than it
     // saves (measured: ~20% slower); training keeps the default pool. Same thread count, same bytes.

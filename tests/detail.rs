@@ -47,7 +47,7 @@ fn sample(name: &str) -> PathBuf {
 }
 
 fn opts(method: MethodParams, seed: u64) -> DetailOptions {
-    DetailOptions { method, sampler: SamplerConfig::fast(), tolerance: None, seed }
+    DetailOptions { method, sampler: SamplerConfig::fast(), tolerance: None, seed, output_fps: None }
 }
 
 const METHODS: [(&str, MethodParams); 7] = [
@@ -786,4 +786,34 @@ fn cli_sample_writes_template_rig_clips() {
         texts.push(text);
     }
     assert!(texts[0] != texts[1], "two samples are identical");
+}
+
+#[test]
+fn cli_fps_sets_the_output_rate_and_keys_keep_their_time() {
+    let model = tiny_model();
+    let dir = tempfile::tempdir().unwrap();
+    let input = dir.path().join("turn.bvh");
+    std::fs::copy(sample("turn.bvh"), &input).unwrap();
+    std::fs::copy(sample("turn.toml"), dir.path().join("turn.toml")).unwrap();
+    let source = Bvh::load(&input).unwrap();
+    for (fps, frames) in [(60.0, 2 * source.num_frames() - 1), (15.0, ((source.num_frames() - 1) as f64 / 2.0).round() as usize + 1)] {
+        let out = dir.path().join(format!("at{fps}.bvh"));
+        let o = unblock(&["detail", s(&input), "--out", s(&out), "--fps", &fps.to_string(), "--model", s(model.path())]);
+        assert!(o.status.success(), "{}", stderr(&o));
+        let written = Bvh::load(&out).unwrap();
+        assert!((written.fps() - fps).abs() < 1e-9, "{} fps", written.fps());
+        assert_eq!(written.num_frames(), frames);
+        let report: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(detail::report_path(&out)).unwrap()).unwrap();
+        assert_eq!(report["output_fps"].as_f64(), Some(fps));
+        assert_eq!(report["output_frames"].as_u64(), Some(frames as u64));
+        for k in report["keys"].as_array().unwrap() {
+            // The shift is in output frames, from where the authored frame falls in the output.
+            let at = (k["authored_frame"].as_f64().unwrap() * fps / source.fps()).round() as i64;
+            assert_eq!(k["detailed_frame"].as_i64().unwrap() - at, k["shift_frames"].as_i64().unwrap());
+        }
+    }
+    for bad in ["0", "nan", "inf", "0.5", "5000"] {
+        let o = unblock(&["detail", s(&input), "--fps", bad, "--model", s(model.path())]);
+        assert!(!o.status.success() && stderr(&o).contains("--fps"), "--fps {bad}: {}", stderr(&o));
+    }
 }

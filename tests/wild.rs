@@ -264,13 +264,11 @@ fn check_detailed(file: &str, d: &Detailed) {
     assert_eq!(out.joint_names(), input.joint_names(), "{file}: joint names");
     let channels = |b: &Bvh| b.joints.iter().map(|j| j.channels.clone()).collect::<Vec<_>>();
     assert_eq!(channels(&out), channels(&input), "{file}: channels");
-    assert_eq!(out.num_frames(), input.num_frames(), "{file}: frame count");
-    assert!(
-        (out.frame_time - input.frame_time).abs() < 1e-6 * input.frame_time,
-        "{file}: frame time {} vs {}",
-        out.frame_time,
-        input.frame_time
-    );
+    // The input's timeline, but a key export's (below 10 fps) is spread onto 30 fps.
+    let out_fps = if input.fps() < 10.0 { 30.0 } else { input.fps() };
+    let out_frame = |f: usize| (f as f64 * out_fps / input.fps()).round() as usize;
+    assert_eq!(out.num_frames(), out_frame(input.num_frames() - 1) + 1, "{file}: frame count");
+    assert!((out.fps() - out_fps).abs() < 1e-6 * out_fps, "{file}: output at {} fps, expected {out_fps}", out.fps());
     assert!(out.motion.iter().all(|v| v.is_finite()), "{file}: non-finite values");
 
     // Keys.
@@ -299,7 +297,7 @@ fn check_detailed(file: &str, d: &Detailed) {
     let mut worst = (0.0f64, 0.0f64);
     for &k in &keys {
         let (hi, li) = heights(&input, k, hips, d);
-        let (ho, lo) = heights(&out, k, hips, d);
+        let (ho, lo) = heights(&out, out_frame(k), hips, d);
         worst = (worst.0.max((ho - hi).abs()), worst.1.max((lo - li).abs()));
         if (ho - hi).abs() > HEIGHT_TOLERANCE_CM || (lo - li).abs() > HEIGHT_TOLERANCE_CM {
             wrong.push(format!("key {k}: hips {hi:.1} -> {ho:.1} cm, lowest joint {li:.1} -> {lo:.1} cm"));

@@ -56,6 +56,9 @@ pub struct DetailArgs {
     /// sidecar's, else the file's stepped keys, else auto for a dense file).
     #[arg(long)]
     pub keys: Option<KeySpec>,
+    /// Output frame rate (default: the input's, or 30 for a key export below 10 fps).
+    #[arg(long)]
+    pub fps: Option<f64>,
     /// Model folder (default: $UNBLOCK_MODEL, else the model built into the binary).
     #[arg(long)]
     pub model: Option<PathBuf>,
@@ -74,6 +77,7 @@ impl DetailArgs {
             guidance_weight: self.weight,
             softmask_width: self.width,
             no_ground_fix: self.no_ground_fix,
+            fps: self.fps,
         }
     }
 }
@@ -123,7 +127,8 @@ fn detail_one(prior: &Prior, file: &Path, a: &DetailArgs, request: &DetailReques
         let mut done = detail::detail(prior, &shot, &o, &mut bar)?;
         drop(bar);
         let report = done.write(out)?;
-        println!("wrote {} ({:.2} s, {} keys)", out.display(), done.report.timing.total_s, done.report.keys.len());
+        let rate = if done.report.output_fps != done.report.fps { format!(", {} fps", done.report.output_fps) } else { String::new() };
+        println!("wrote {} ({:.2} s, {} keys{rate})", out.display(), done.report.timing.total_s, done.report.keys.len());
         for k in &done.report.keys {
             println!(
                 "  key {:>5} -> {:>5} ({:+} frames), key error {:.3} m",

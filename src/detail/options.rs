@@ -5,6 +5,7 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::detail::blocking::KEY_EXPORT_FPS;
 use crate::detail::error::DetailError;
 use crate::detail::sidecar::Sidecar;
 use crate::detail::Shot;
@@ -29,7 +30,14 @@ pub struct DetailRequest {
     /// Soft-mask half width in seconds (method softmask).
     pub softmask_width: Option<f32>,
     pub no_ground_fix: bool,
+    /// Frame rate of the output (default: the input's, or [`KEY_EXPORT_OUTPUT_FPS`] for a key
+    /// export below [`KEY_EXPORT_FPS`]).
+    #[serde(default)]
+    pub fps: Option<f64>,
 }
+
+/// Output rate of a key export (one frame per key, below [`KEY_EXPORT_FPS`]) unless `--fps` says.
+pub const KEY_EXPORT_OUTPUT_FPS: f64 = 30.0;
 
 /// Resolved settings for one detail run.
 #[derive(Clone, Debug, PartialEq)]
@@ -39,6 +47,8 @@ pub struct DetailOptions {
     /// A uniform tolerance C on every joint of every key, if one was asked for.
     pub tolerance: Option<f32>,
     pub seed: u64,
+    /// Output frame rate; `None`: the input's, or [`KEY_EXPORT_OUTPUT_FPS`] for a key export.
+    pub output_fps: Option<f64>,
 }
 
 impl DetailRequest {
@@ -58,6 +68,11 @@ impl DetailRequest {
         if let Some(w) = self.softmask_width {
             if !(w.is_finite() && w > 0.0 && w <= 10.0) {
                 return bad("softmask_width", format!("must be in (0, 10] seconds, got {w}"));
+            }
+        }
+        if let Some(fps) = self.fps {
+            if !(fps.is_finite() && (1.0..=1000.0).contains(&fps)) {
+                return bad("fps", format!("must be in [1, 1000] frames per second, got {fps}"));
             }
         }
         for (setting, v) in [("steps", self.steps), ("refine_every", self.refine_every)] {
@@ -93,6 +108,17 @@ impl DetailOptions {
             Method::Guidance => MethodParams::Guidance { w: request.guidance_weight.unwrap_or(side.sampler.guidance_weight) },
             Method::Inbetween => MethodParams::Inbetween,
         };
-        Ok(DetailOptions { method, sampler, tolerance: request.tolerance, seed: request.seed.or(side.seed).unwrap_or(0) })
+        Ok(DetailOptions {
+            method,
+            sampler,
+            tolerance: request.tolerance,
+            seed: request.seed.or(side.seed).unwrap_or(0),
+            output_fps: request.fps,
+        })
+    }
+
+    /// The output's frame rate for an input at `input_fps`.
+    pub fn output_fps(&self, input_fps: f64) -> f64 {
+        self.output_fps.unwrap_or(if input_fps < KEY_EXPORT_FPS { KEY_EXPORT_OUTPUT_FPS } else { input_fps })
     }
 }

@@ -144,6 +144,8 @@ pub struct KeyReport {
     pub authored_frame: usize,
     /// Frame of the output within ±0.5 s that best matches the key (on its posed joints).
     pub detailed_frame: usize,
+    /// `detailed_frame` minus the authored frame's place in the output, in output frames
+    /// (the same frames as the input's unless the output rate differs).
     pub shift_frames: i64,
     /// Mean tolerance over the key's posed joints.
     pub tolerance: f32,
@@ -198,8 +200,14 @@ pub struct Report {
     pub sampler: SamplerReport,
     pub seed: u64,
     pub model: String,
+    /// The input's frame rate and length.
     pub fps: f64,
     pub frames: usize,
+    /// The output's (the input's unless `--fps` is given or the input is a key export).
+    #[serde(default)]
+    pub output_fps: f64,
+    #[serde(default)]
+    pub output_frames: usize,
     pub windows: usize,
     /// How the keys were found: "stepped", "sidecar", "--keys", "auto (motion extremes)", ...
     #[serde(default)]
@@ -383,7 +391,11 @@ fn detail_checked(prior: &Prior, shot: &Shot, opts: &DetailOptions, progress: &m
     for r in &mut model_rate.root {
         r[1] += floor_cm;
     }
-    let mut file_rate = features::resample_to(&model_rate, fps, frames);
+    // The output's timeline: the input's, or a key export's keys spread onto `out_fps`.
+    let out_fps = opts.output_fps(fps);
+    let out_frames = (((frames - 1) as f64 * out_fps / fps).round() as usize + 1).max(1);
+    let out_frame = |f: usize| ((f as f64 * out_fps / fps).round() as usize).min(out_frames - 1);
+    let mut file_rate = features::resample_to(&model_rate, out_fps, out_frames);
     if opts.sampler.ground_fix {
         // Nothing goes through the blocking's floor (a one-joint IK: the root is lifted).
         for f in 0..file_rate.len() {
@@ -397,25 +409,25 @@ fn detail_checked(prior: &Prior, shot: &Shot, opts: &DetailOptions, progress: &m
 
     // Retiming: where each key ended up in the final output.
     let (out_rows, _) = features::to_features(&file_rate, Some(origin));
-    let search = (0.5 * fps).round() as i64;
+    let search = (0.5 * out_fps).round() as i64;
     let probes: Vec<ModelKey> = keys
         .iter()
         .enumerate()
-        .map(|(i, k)| ModelKey { frame: k.frame as i64, pose: key_rows[i].clone(), tolerance: tolerances[i], posed: k.posed })
+        .map(|(i, k)| ModelKey { frame: out_frame(k.frame) as i64, pose: key_rows[i].clone(), tolerance: tolerances[i], posed: k.posed })
         .collect();
-    let landed = refine::retime(&probes, &out_rows, frames, search);
+    let landed = refine::retime(&probes, &out_rows, out_frames, search);
     let key_reports: Vec<KeyReport> = keys
         .iter()
         .enumerate()
         .map(|(i, k)| {
-            let detailed = landed[i];
-            let pose = metrics::KeyPose { frame: k.frame, rot: shot.canonical.rot[k.frame], posed: k.posed };
+            let (detailed, at) = (landed[i], out_frame(k.frame));
+            let pose = metrics::KeyPose { frame: at, rot: shot.canonical.rot[k.frame], posed: k.posed };
             let (ke, ke_all) = metrics::key_error(&file_rate, &[pose]);
             let posed_c: Vec<f32> = (0..NUM_JOINTS).filter(|&j| k.posed[j]).map(|j| tolerances[i][j]).collect();
             KeyReport {
                 authored_frame: k.frame,
                 detailed_frame: detailed,
-                shift_frames: detailed as i64 - k.frame as i64,
+                shift_frames: detailed as i64 - at as i64,
                 tolerance: posed_c.iter().sum::<f32>() / posed_c.len().max(1) as f32,
                 tolerance_by_joint: (0..NUM_JOINTS)
                     .filter_map(|j| shot.joint_name(j).map(|name| (name.to_string(), tolerances[i][j])))
@@ -423,8 +435,8 @@ fn detail_checked(prior: &Prior, shot: &Shot, opts: &DetailOptions, progress: &m
                 posed: (0..NUM_JOINTS).filter(|&j| k.posed[j]).filter_map(|j| shot.joint_name(j).map(str::to_string)).collect(),
                 key_error_m: ke,
                 key_error_all_m: ke_all,
-                root_height_change_m: (file_rate.root[k.frame][1] - shot.canonical.root[k.frame][1]) / 100.0,
-                lowest_point_change_m: (lowest_point_cm(&file_rate, k.frame) - lowest_point_cm(&shot.canonical, k.frame)) / 100.0,
+                root_height_change_m: (file_rate.root[at][1] - shot.canonical.root[k.frame][1]) / 100.0,
+                lowest_point_change_m: (lowest_point_cm(&file_rate, at) - lowest_point_cm(&shot.canonical, k.frame)) / 100.0,
             }
         })
         .collect();
@@ -449,6 +461,8 @@ fn detail_checked(prior: &Prior, shot: &Shot, opts: &DetailOptions, progress: &m
         model: prior.source.clone(),
         fps,
         frames,
+        output_fps: out_fps,
+        output_frames: out_frames,
         windows: starts.len(),
         keys_from: shot.blocking.source.clone(),
         keys: key_reports,

@@ -501,7 +501,8 @@ impl RigMapping {
     }
 
     /// Canonical motion back onto the source skeleton. Joints the canonical body does not have,
-    /// and all translations but the hip's, come from `carry` (frame f, or its last frame).
+    /// and all translations but the hip's, come from `carry` at the same time (its nearest
+    /// frame: `motion` may run at another rate), or its last frame.
     pub fn from_canonical(&self, carry: &Bvh, motion: &CanonicalMotion) -> Bvh {
         let mut out = carry.clone();
         let frames = motion.len();
@@ -519,7 +520,7 @@ impl RigMapping {
         let hip = self.map.source[0].unwrap();
         let mut previous: Option<Vec<f64>> = None;
         for f in 0..frames {
-            let carry_frame = f.min(carry.num_frames() - 1);
+            let carry_frame = ((f as f64 * carry.fps() / motion.fps).round() as usize).min(carry.num_frames() - 1);
             let (mut rots, mut trans) = bvh_local_pose(carry, carry_frame);
             let (cworld, _) = motion.world(f);
             let mut world: Vec<Mat3> = Vec::with_capacity(rots.len());

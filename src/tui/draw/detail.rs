@@ -82,7 +82,7 @@ fn title<'a>(app: &App, j: &'a JobSnapshot, width: u16) -> Line<'a> {
     if let Some(s) = j.duration_s {
         spans.push(Span::raw(format!(" · {s:.2} s")));
     }
-    let length = j.report.as_ref().map(|r| Span::raw(format!(" · {} frames @ {} fps", r.frames, r.fps)).fg(Color::Gray));
+    let length = j.report.as_ref().map(|r| Span::raw(format!(" · {} frames @ {} fps", r.output_frames.max(r.frames * (r.output_frames == 0) as usize), if r.output_fps > 0.0 { r.output_fps } else { r.fps })).fg(Color::Gray));
     let mut pending = Vec::new();
     if let Some(m) = app.rerun_method(j.id) {
         pending.push(Span::raw(format!(" · r runs {m}")).fg(Color::Yellow));
