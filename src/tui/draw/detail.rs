@@ -82,7 +82,11 @@ fn title<'a>(app: &App, j: &'a JobSnapshot, width: u16) -> Line<'a> {
     if let Some(s) = j.duration_s {
         spans.push(Span::raw(format!(" · {s:.2} s")));
     }
-    let length = j.report.as_ref().map(|r| Span::raw(format!(" · {} frames @ {} fps", r.output_frames.max(r.frames * (r.output_frames == 0) as usize), if r.output_fps > 0.0 { r.output_fps } else { r.fps })).fg(Color::Gray));
+    // The output's length (reports from before `--fps` have only the input's, the same).
+    let length = j.report.as_ref().map(|r| {
+        let (frames, fps) = if r.output_frames > 0 { (r.output_frames, r.output_fps) } else { (r.frames, r.fps) };
+        Span::raw(format!(" · {frames} frames @ {fps} fps")).fg(Color::Gray)
+    });
     let mut pending = Vec::new();
     if let Some(m) = app.rerun_method(j.id) {
         pending.push(Span::raw(format!(" · r runs {m}")).fg(Color::Yellow));
