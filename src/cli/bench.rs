@@ -9,7 +9,7 @@ use std::time::Duration;
 use anyhow::Result;
 use unblock::eval::bench::{self, BenchProgress, ProbeOptions, PROBE_TIMESTEPS};
 use unblock::model::method::SamplerKind;
-use unblock::model::refine::SamplerConfig;
+use unblock::model::refine::{SamplerConfig, ROOT_PATH_HZ};
 use unblock::model::Progress;
 
 use crate::cli::progress::Bar;
@@ -34,6 +34,9 @@ pub struct BenchArgs {
     pub out: Option<PathBuf>,
     #[arg(long, value_enum, default_value = "ddim")]
     pub sampler: SamplerKind,
+    /// Low-pass cut-off of the root's horizontal path in Hz (0: as sampled; default 4).
+    #[arg(long)]
+    pub root_path_hz: Option<f64>,
     /// Run the ablations (refinement interval, anchored vs running, fast vs 1000-step) instead.
     #[arg(long, conflicts_with_all = ["speed", "denoiser"])]
     pub ablations: bool,
@@ -83,7 +86,13 @@ impl BenchArgs {
             clips: self.clips,
             methods: self.methods.clone(),
             seed: self.seed,
-            sampler: SamplerConfig::of_kind(self.sampler),
+            sampler: SamplerConfig {
+                root_path_hz: match self.root_path_hz {
+                    Some(hz) => (hz > 0.0).then_some(hz),
+                    None => Some(ROOT_PATH_HZ),
+                },
+                ..SamplerConfig::of_kind(self.sampler)
+            },
             model_dir: self.model.clone(),
             encoder_dir: self.encoder.clone(),
             out_stem: self.out_stem(),

@@ -56,6 +56,9 @@ pub struct DetailArgs {
     /// sidecar's, else the file's stepped keys, else auto for a dense file).
     #[arg(long)]
     pub keys: Option<KeySpec>,
+    /// Low-pass cut-off of the root's horizontal path in Hz (0: as sampled; default 4).
+    #[arg(long)]
+    pub root_path_hz: Option<f64>,
     /// Output frame rate (default: the input's, or 30 for a key export below 10 fps).
     #[arg(long)]
     pub fps: Option<f64>,
@@ -78,6 +81,7 @@ impl DetailArgs {
             softmask_width: self.width,
             no_ground_fix: self.no_ground_fix,
             fps: self.fps,
+            root_path_hz: self.root_path_hz,
         }
     }
 }

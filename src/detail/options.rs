@@ -34,6 +34,9 @@ pub struct DetailRequest {
     /// export below [`KEY_EXPORT_FPS`]).
     #[serde(default)]
     pub fps: Option<f64>,
+    /// Cut-off (Hz) of the root path's low-pass; 0 turns it off (default [`ROOT_PATH_HZ`]).
+    #[serde(default)]
+    pub root_path_hz: Option<f64>,
 }
 
 /// Output rate of a key export (one frame per key, below [`KEY_EXPORT_FPS`]) unless `--fps` says.
@@ -75,6 +78,11 @@ impl DetailRequest {
                 return bad("fps", format!("must be in [1, 1000] frames per second, got {fps}"));
             }
         }
+        if let Some(hz) = self.root_path_hz {
+            if !(hz.is_finite() && hz >= 0.0) {
+                return bad("root_path_hz", format!("must be a frequency >= 0 (0: off), got {hz}"));
+            }
+        }
         for (setting, v) in [("steps", self.steps), ("refine_every", self.refine_every)] {
             if let Some(n) = v {
                 if !(1..=10_000).contains(&n) {
@@ -99,6 +107,9 @@ impl DetailOptions {
         sampler.steps = request.steps.or(sidecar_sampler.map(|s| s.steps)).unwrap_or(sampler.steps);
         sampler.refine_every = request.refine_every.or(sidecar_sampler.map(|s| s.refine_every)).unwrap_or(sampler.refine_every);
         sampler.ground_fix = !request.no_ground_fix;
+        if let Some(hz) = request.root_path_hz {
+            sampler.root_path_hz = (hz > 0.0).then_some(hz);
+        }
         let width_s = request.softmask_width.unwrap_or(side.sampler.softmask_width);
         let method = match method {
             Method::Refine => MethodParams::Refine { running: request.running },

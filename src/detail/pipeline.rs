@@ -170,6 +170,9 @@ pub struct SamplerReport {
     pub steps: usize,
     pub refine_every: usize,
     pub ground_fix: bool,
+    /// Cut-off of the root path's low-pass, Hz (absent: off).
+    #[serde(default)]
+    pub root_path_hz: Option<f64>,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -456,6 +459,7 @@ fn detail_checked(prior: &Prior, shot: &Shot, opts: &DetailOptions, progress: &m
             steps: opts.sampler.steps_per_window(prior.schedule.timesteps()),
             refine_every: opts.sampler.refine_every,
             ground_fix: opts.sampler.ground_fix,
+            root_path_hz: opts.sampler.root_path_hz,
         },
         seed: opts.seed,
         model: prior.source.clone(),

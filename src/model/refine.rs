@@ -18,7 +18,8 @@ use crate::model::baselines;
 use crate::model::diffusion;
 pub use crate::model::window::{carry_weight, joint_dims, tolerance_row, MethodParams, ModelKey, WindowProblem};
 use crate::model::{Cancelled, Denoiser, Prior};
-use crate::motion::features::{self, Normalizer, FEATURE_DIM};
+use crate::motion::features::{self, Normalizer, FEATURE_DIM, MODEL_FPS};
+use crate::motion::filter;
 use crate::motion::kinematics::{mat_to_6d, sixd_to_mat};
 use crate::motion::skeleton::NUM_JOINTS;
 
@@ -33,16 +34,25 @@ pub struct SamplerConfig {
     pub refine_every: usize,
     /// Lift refined keys whose feet go below the floor.
     pub ground_fix: bool,
+    /// Cut-off (Hz) of a zero-phase low-pass on the root's horizontal path of each sampled
+    /// window; `None` keeps it as sampled. See [`ROOT_PATH_HZ`].
+    pub root_path_hz: Option<f64>,
 }
+
+/// Default cut-off of the root's horizontal path. Measured: nearly all of the sampler's jitter
+/// is white error left in the root's x and z (their features span metres, so the model's small
+/// normalised error is centimetres); a pelvis path has almost no content above 4 Hz (the step
+/// bounce is in y, left alone), and the 30 held-out clips' joint speed and PS-FD were unchanged.
+pub const ROOT_PATH_HZ: f64 = 4.0;
 
 impl SamplerConfig {
     /// 50 DDIM steps, refinement every 5 steps: 10 refinement events, as the paper's N=100 of 1000.
     pub fn fast() -> SamplerConfig {
-        SamplerConfig { kind: SamplerKind::Ddim, steps: 50, refine_every: 5, ground_fix: true }
+        SamplerConfig { kind: SamplerKind::Ddim, steps: 50, refine_every: 5, ground_fix: true, root_path_hz: Some(ROOT_PATH_HZ) }
     }
     /// The paper's sampler: 1000 DDPM steps, refinement every 100.
     pub fn paper() -> SamplerConfig {
-        SamplerConfig { kind: SamplerKind::Ddpm, steps: 1000, refine_every: 100, ground_fix: true }
+        SamplerConfig { kind: SamplerKind::Ddpm, steps: 1000, refine_every: 100, ground_fix: true, root_path_hz: Some(ROOT_PATH_HZ) }
     }
     /// The defaults of a sampler family.
     pub fn of_kind(kind: SamplerKind) -> SamplerConfig {
@@ -287,6 +297,9 @@ pub fn sample_window(
     let out = constrain(out)?;
     let mut rows = raw(norm, &out)?;
     rows.truncate(problem.valid * FEATURE_DIM);
+    if let Some(hz) = sampler.root_path_hz {
+        filter::low_pass(&mut rows, FEATURE_DIM, &[0, 2], hz, MODEL_FPS);
+    }
     for row in rows.chunks_mut(FEATURE_DIM) {
         orthonormalize_row(row);
     }

@@ -3,6 +3,7 @@
 
 pub mod bvh;
 pub mod features;
+pub mod filter;
 pub mod kinematics;
 pub mod metrics;
 pub mod pose;

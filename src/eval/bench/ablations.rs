@@ -16,7 +16,7 @@ use super::clips::real_clips;
 use super::evaluate::{check_inputs, evaluate, par_map, summarize, EvalConfig, RealSet, FID_BOOTSTRAP_REPS};
 use super::{load_encoder, sig3, with_ext, BenchOptions, SamplerInfo};
 use crate::eval::encoder::MotionEncoder;
-use crate::model::refine::{MethodParams, SamplerConfig, SamplerKind};
+use crate::model::refine::{MethodParams, SamplerConfig};
 use crate::model::Prior;
 
 /// Refinement intervals of the ablation, in steps of the 50-step DDIM sampler (×20 = steps of 1000).
@@ -75,7 +75,7 @@ struct AblationConfig {
 /// and 0.85. (The anchored default, N = 5 on DDIM, doubles as the fast side of fast-vs-DDPM.)
 fn ablation_configs(ground_fix: bool, prior: &Prior) -> Vec<AblationConfig> {
     let mut out = Vec::new();
-    let ddim = |n: usize| SamplerConfig { kind: SamplerKind::Ddim, steps: 50, refine_every: n, ground_fix };
+    let ddim = |n: usize| SamplerConfig { refine_every: n, ground_fix, ..SamplerConfig::fast() };
     let anchored = MethodParams::Refine { running: false };
     for c in ABLATION_TOLERANCES {
         for n in ABLATION_INTERVALS {

@@ -1,0 +1,71 @@
+//! The zero-phase low-pass the sampler runs on the root's horizontal path.
+
+use unblock::motion::filter::low_pass;
+
+const FPS: f64 = 20.0;
+
+/// Two columns of `frames` rows: `f(t)` in column 0, `g(t)` in column 1.
+fn rows(frames: usize, f: impl Fn(f64) -> f64, g: impl Fn(f64) -> f64) -> Vec<f32> {
+    (0..frames).flat_map(|i| [f(i as f64 / FPS) as f32, g(i as f64 / FPS) as f32]).collect()
+}
+
+fn column(rows: &[f32], c: usize) -> Vec<f64> {
+    rows.chunks(2).map(|r| r[c] as f64).collect()
+}
+
+fn jerk_rms(x: &[f64]) -> f64 {
+    let d: Vec<f64> = x.windows(4).map(|w| w[3] - 3.0 * w[2] + 3.0 * w[1] - w[0]).collect();
+    (d.iter().map(|v| v * v).sum::<f64>() / d.len() as f64).sqrt()
+}
+
+#[test]
+fn constants_and_straight_lines_pass_unchanged() {
+    let mut r = rows(60, |_| 1.5, |t| 0.3 + 1.2 * t);
+    let before = r.clone();
+    low_pass(&mut r, 2, &[0, 1], 4.0, FPS);
+    for (a, b) in r.iter().zip(&before) {
+        assert!((a - b).abs() < 1e-4, "{a} vs {b}");
+    }
+}
+
+#[test]
+fn slow_motion_keeps_its_amplitude_and_phase() {
+    // 1 Hz: a slow sway of the pelvis path.
+    let wave = |t: f64| (std::f64::consts::TAU * t).sin();
+    let mut r = rows(60, wave, |_| 0.0);
+    low_pass(&mut r, 2, &[0], 4.0, FPS);
+    for (i, v) in column(&r, 0).iter().enumerate().skip(5).take(50) {
+        let expected = wave(i as f64 / FPS);
+        assert!((v - expected).abs() < 0.05, "frame {i}: {v} vs {expected}");
+    }
+}
+
+#[test]
+fn white_noise_loses_most_of_its_jerk_and_other_columns_are_untouched() {
+    // A fixed pseudo-random sequence (xorshift), centred.
+    let mut state = 0x9E37_79B9_7F4A_7C15u64;
+    let mut noise = || {
+        state ^= state << 13;
+        state ^= state >> 7;
+        state ^= state << 17;
+        (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+    };
+    let values: Vec<f64> = (0..200).map(|_| noise()).collect();
+    let mut r: Vec<f32> = values.iter().flat_map(|&v| [v as f32, v as f32]).collect();
+    low_pass(&mut r, 2, &[0], 4.0, FPS);
+    let (filtered, untouched) = (column(&r, 0), column(&r, 1));
+    assert!(jerk_rms(&filtered) * 10.0 < jerk_rms(&untouched), "{} vs {}", jerk_rms(&filtered), jerk_rms(&untouched));
+    assert_eq!(untouched.iter().map(|v| *v as f32).collect::<Vec<_>>(), values.iter().map(|v| *v as f32).collect::<Vec<_>>());
+}
+
+#[test]
+fn short_windows_and_cutoffs_past_nyquist_are_left_alone() {
+    let mut r = rows(3, |t| t, |t| -t);
+    let before = r.clone();
+    low_pass(&mut r, 2, &[0, 1], 4.0, FPS);
+    assert_eq!(r, before);
+    let mut r = rows(30, |t| (t * 40.0).sin(), |_| 0.0);
+    let before = r.clone();
+    low_pass(&mut r, 2, &[0], 10.0, FPS);
+    assert_eq!(r, before);
+}
