@@ -66,7 +66,13 @@ pub fn speed_bench(prior: &Prior, shot_path: &Path, reps: usize) -> Result<Speed
     let time = |sampler: SamplerConfig, n: usize, warmup: bool| -> Result<Vec<f64>> {
         let mut out = Vec::with_capacity(n);
         for i in 0..n + warmup as usize {
-            let opts = DetailOptions { method: MethodParams::Refine { running: false }, sampler, tolerance: None, seed: i as u64, output_fps: None };
+            let opts = DetailOptions {
+                method: MethodParams::Refine { running: false },
+                sampler,
+                tolerance: None,
+                seed: i as u64,
+                output_fps: None,
+            };
             let t = Instant::now();
             detail::detail(prior, &shot, &opts, &mut crate::model::progress::Silent)?;
             if !(warmup && i == 0) {
