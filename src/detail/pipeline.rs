@@ -21,7 +21,7 @@ use crate::detail::error::DetailError;
 use crate::detail::options::DetailOptions;
 use crate::detail::sidecar::Sidecar;
 use crate::detail::sidecar::SidecarError;
-use crate::model::refine::{self, MethodParams, ModelKey, WindowProblem};
+use crate::model::refine::{self, MethodParams, ModelKey, SamplerSummary, WindowProblem};
 use crate::model::{Prior, Progress};
 use crate::motion::bvh::Bvh;
 use crate::motion::bvh::BvhError;
@@ -165,17 +165,6 @@ pub struct KeyReport {
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct SamplerReport {
-    pub kind: String,
-    pub steps: usize,
-    pub refine_every: usize,
-    pub ground_fix: bool,
-    /// Cut-off of the root path's low-pass, Hz (absent: off).
-    #[serde(default)]
-    pub root_path_hz: Option<f64>,
-}
-
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ClipMetrics {
     /// Fraction of foot-frames in contact that slide faster than 0.5 m/s (at the model rate).
     pub foot_skate: f64,
@@ -200,7 +189,7 @@ pub struct Report {
     pub method: String,
     /// Method with its parameters, e.g. `refine c=0.5`.
     pub method_label: String,
-    pub sampler: SamplerReport,
+    pub sampler: SamplerSummary,
     pub seed: u64,
     pub model: String,
     /// The input's frame rate and length.
@@ -454,13 +443,7 @@ fn detail_checked(prior: &Prior, shot: &Shot, opts: &DetailOptions, progress: &m
         output: String::new(),
         method: opts.method.name().to_string(),
         method_label: method_label(&opts.method, opts.tolerance),
-        sampler: SamplerReport {
-            kind: opts.sampler.kind.name().into(),
-            steps: opts.sampler.steps_per_window(prior.schedule.timesteps()),
-            refine_every: opts.sampler.refine_every,
-            ground_fix: opts.sampler.ground_fix,
-            root_path_hz: opts.sampler.root_path_hz,
-        },
+        sampler: SamplerSummary::of(&opts.sampler, prior.schedule.timesteps()),
         seed: opts.seed,
         model: prior.source.clone(),
         fps,
@@ -486,11 +469,11 @@ fn lowest_point_cm(m: &CanonicalMotion, f: usize) -> f64 {
 fn placement_warnings(keys: &[KeyReport]) -> Vec<String> {
     let mut out = Vec::new();
     for k in keys {
-        for (what, change) in [("hips", k.root_height_change_m), ("lowest foot", k.lowest_point_change_m)] {
+        for (what, change) in [("hips sit", k.root_height_change_m), ("lowest foot sits", k.lowest_point_change_m)] {
             if change.abs() > PLACEMENT_WARNING_M {
                 let dir = if change < 0.0 { "lower" } else { "higher" };
                 out.push(format!(
-                    "key at frame {}: the {what} sit {:.0} cm {dir} than in the blocking",
+                    "key at frame {}: the {what} {:.0} cm {dir} than in the blocking",
                     k.authored_frame,
                     change.abs() * 100.0
                 ));

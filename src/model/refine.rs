@@ -39,6 +39,44 @@ pub struct SamplerConfig {
     pub root_path_hz: Option<f64>,
 }
 
+/// A sampler as reports and benchmarks show it.
+#[derive(Clone, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct SamplerSummary {
+    pub kind: String,
+    /// Denoising steps actually run (DDPM: every timestep of the schedule).
+    pub steps: usize,
+    pub refine_every: usize,
+    pub ground_fix: bool,
+    /// Cut-off of the root path's low-pass, Hz (absent: off).
+    #[serde(default)]
+    pub root_path_hz: Option<f64>,
+}
+
+impl SamplerSummary {
+    /// `sampler` on a schedule of `timesteps`.
+    pub fn of(sampler: &SamplerConfig, timesteps: usize) -> SamplerSummary {
+        SamplerSummary {
+            kind: sampler.kind.name().into(),
+            steps: sampler.steps_per_window(timesteps),
+            refine_every: sampler.refine_every,
+            ground_fix: sampler.ground_fix,
+            root_path_hz: sampler.root_path_hz,
+        }
+    }
+
+    /// One line, e.g. "ddim 50 steps, refine every 5, ground fix on, root path 4 Hz".
+    pub fn describe(&self) -> String {
+        let root = self.root_path_hz.map_or("root path as sampled".to_string(), |hz| format!("root path {hz} Hz"));
+        format!(
+            "{} {} steps, refine every {}, ground fix {}, {root}",
+            self.kind,
+            self.steps,
+            self.refine_every,
+            if self.ground_fix { "on" } else { "off" }
+        )
+    }
+}
+
 /// Default cut-off of the root's horizontal path. Measured: nearly all of the sampler's jitter
 /// is white error left in the root's x and z (their features span metres, so the model's small
 /// normalised error is centimetres); a pelvis path has almost no content above 4 Hz (the step

@@ -14,8 +14,9 @@ use serde::{Deserialize, Serialize};
 use super::cases::make_cases;
 use super::clips::real_clips;
 use super::evaluate::{check_inputs, evaluate, par_map, summarize, EvalConfig, RealSet, FID_BOOTSTRAP_REPS};
-use super::{load_encoder, sig3, with_ext, BenchOptions, SamplerInfo};
+use super::{load_encoder, sig3, with_ext, BenchOptions};
 use crate::eval::encoder::MotionEncoder;
+use crate::model::refine::SamplerSummary;
 use crate::model::refine::{MethodParams, SamplerConfig};
 use crate::model::Prior;
 
@@ -30,7 +31,7 @@ pub struct AblationRow {
     pub label: String,
     /// Which question the row belongs to: "interval", "ddpm", "running".
     pub group: String,
-    pub sampler: SamplerInfo,
+    pub sampler: SamplerSummary,
     /// Refinement interval in steps of the paper's 1000-step schedule.
     pub interval_of_1000: usize,
     pub running: bool,
@@ -142,7 +143,7 @@ pub fn run_ablations_with(opts: &BenchOptions, prior: &Prior, encoder: &MotionEn
         .map(|(c, e)| AblationRow {
             label: c.label.clone(),
             group: c.group.to_string(),
-            sampler: SamplerInfo::of(&c.sampler, prior),
+            sampler: SamplerSummary::of(&c.sampler, prior.schedule.timesteps()),
             interval_of_1000: c.interval_of_1000,
             running: matches!(c.method, MethodParams::Refine { running: true }),
             c: c.c,

@@ -20,10 +20,7 @@
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
-use serde::{Deserialize, Serialize};
-
-use crate::model::refine::{SamplerConfig, SamplerKind};
-use crate::model::Prior;
+use crate::model::refine::SamplerConfig;
 
 mod ablations;
 mod cases;
@@ -128,36 +125,6 @@ impl BenchOptions {
             Some(d) => d.display().to_string(),
             None => "test split".to_string(),
         }
-    }
-}
-
-/// A sampler as reports show it.
-#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
-pub struct SamplerInfo {
-    pub kind: String,
-    /// Denoising steps actually run (DDPM: every timestep of the schedule).
-    pub steps: usize,
-    pub refine_every: usize,
-    pub ground_fix: bool,
-}
-
-impl SamplerInfo {
-    pub fn of(s: &SamplerConfig, prior: &Prior) -> SamplerInfo {
-        let (kind, steps) = match s.kind {
-            SamplerKind::Ddim => ("ddim", s.steps),
-            SamplerKind::Ddpm => ("ddpm", prior.schedule.timesteps()),
-        };
-        SamplerInfo { kind: kind.into(), steps, refine_every: s.refine_every, ground_fix: s.ground_fix }
-    }
-
-    pub(crate) fn describe(&self) -> String {
-        format!(
-            "{} {} steps, refine every {}, ground fix {}",
-            self.kind,
-            self.steps,
-            self.refine_every,
-            if self.ground_fix { "on" } else { "off" }
-        )
     }
 }
 

@@ -11,15 +11,15 @@ use serde::{Deserialize, Serialize};
 
 use super::cases::{make_cases, write_case};
 use super::clips::real_clips;
-use super::SamplerInfo;
 use crate::detail::{self, DetailOptions, Shot};
+use crate::model::refine::SamplerSummary;
 use crate::model::refine::{MethodParams, SamplerConfig};
 use crate::model::Prior;
 
 /// Wall times of one sampler.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct SpeedStats {
-    pub sampler: SamplerInfo,
+    pub sampler: SamplerSummary,
     pub reps: usize,
     pub median_s: f64,
     pub min_s: f64,
@@ -38,7 +38,7 @@ pub struct SpeedReport {
     pub markdown: String,
 }
 
-fn stats(sampler: SamplerInfo, mut t: Vec<f64>) -> SpeedStats {
+fn stats(sampler: SamplerSummary, mut t: Vec<f64>) -> SpeedStats {
     t.sort_by(|a, b| a.total_cmp(b));
     let n = t.len();
     let median = if n == 0 {
@@ -83,8 +83,8 @@ pub fn speed_bench(prior: &Prior, shot_path: &Path, reps: usize) -> Result<Speed
     };
     let fast = SamplerConfig::fast();
     let paper = SamplerConfig::paper();
-    let fast_stats = stats(SamplerInfo::of(&fast, prior), time(fast, reps, true)?);
-    let paper_stats = stats(SamplerInfo::of(&paper, prior), time(paper, (reps / 4).max(1), false)?);
+    let fast_stats = stats(SamplerSummary::of(&fast, prior.schedule.timesteps()), time(fast, reps, true)?);
+    let paper_stats = stats(SamplerSummary::of(&paper, prior.schedule.timesteps()), time(paper, (reps / 4).max(1), false)?);
     let frames = shot.bvh.num_frames();
     let fps = shot.bvh.fps();
     let seconds = frames as f64 / fps;

@@ -23,10 +23,11 @@ use super::evaluate::{
 };
 use super::interpolate::Interpolation;
 use super::methods::{select_methods, table_methods};
-use super::{load_encoder, sig3, with_ext, BenchOptions, SamplerInfo};
+use super::{load_encoder, sig3, with_ext, BenchOptions};
 use crate::detail;
 use crate::eval::encoder::MotionEncoder;
 use crate::model::refine::MethodParams;
+use crate::model::refine::SamplerSummary;
 use crate::model::Prior;
 use crate::motion::features::{self, MODEL_FPS, WINDOW};
 use crate::motion::metrics;
@@ -107,7 +108,7 @@ pub struct GroupTable {
 pub struct BenchReport {
     pub clips: usize,
     pub seed: u64,
-    pub sampler: SamplerInfo,
+    pub sampler: SamplerSummary,
     pub model: String,
     pub encoder: String,
     /// Where the clips came from.
@@ -217,7 +218,7 @@ fn table1(opts: &BenchOptions, prior: &Prior, encoder: &MotionEncoder, clips: &[
     let report = BenchReport {
         clips: clips.len(),
         seed: opts.seed,
-        sampler: SamplerInfo::of(&opts.sampler, prior),
+        sampler: SamplerSummary::of(&opts.sampler, prior.schedule.timesteps()),
         model: prior.source.clone(),
         encoder: opts.encoder_dir.display().to_string(),
         data: opts.data_label(),
