@@ -9,7 +9,7 @@ use unblock::detail::Shot;
 use unblock::eval::bench::*;
 use unblock::eval::encoder::{fit_encoder, EncoderConfig, EncoderTrainOptions, MotionEncoder};
 use unblock::model::diffusion::{Schedule, ScheduleConfig};
-use unblock::model::refine::{MethodParams, SamplerConfig};
+use unblock::model::refine::{MethodParams, SamplerConfig, SamplerSummary};
 use unblock::model::Prior;
 use unblock::model::{Denoiser, ModelConfig};
 use unblock::motion::features::{self, rot_offset, Normalizer, FEATURE_DIM};
@@ -386,7 +386,7 @@ fn ratios_judge_against_the_paper_targets() {
     let report = BenchReport {
         clips: 1,
         seed: 0,
-        sampler: SamplerInfo { kind: "ddim".into(), steps: 50, refine_every: 5, ground_fix: true },
+        sampler: SamplerSummary::of(&SamplerConfig::fast(), 1000),
         model: "m".into(),
         encoder: "e".into(),
         data: "test split".into(),

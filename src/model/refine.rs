@@ -332,16 +332,28 @@ pub fn sample_window(
         }
         SamplerKind::Ddpm => diffusion::ddpm_sample(sched, x_start, sched.timesteps() - 1, rng, &mut denoise)?,
     };
+    // Smoothed before the exact constraints, so imposed keys and carried frames stay exact.
+    let out = match sampler.root_path_hz {
+        Some(hz) => smooth_root_path(&out, problem.valid, hz)?,
+        None => out,
+    };
     let out = constrain(out)?;
     let mut rows = raw(norm, &out)?;
     rows.truncate(problem.valid * FEATURE_DIM);
-    if let Some(hz) = sampler.root_path_hz {
-        filter::low_pass(&mut rows, FEATURE_DIM, &[0, 2], hz, MODEL_FPS);
-    }
     for row in rows.chunks_mut(FEATURE_DIM) {
         orthonormalize_row(row);
     }
     Ok(SampledWindow { features: rows, refined_keys: refined })
+}
+
+/// The root's horizontal path (x, z) of the first `valid` frames of `x` [1, frames, dim],
+/// low-passed at `hz`. On normalised features: normalisation is affine per feature, so this is
+/// the same filter as in metres.
+fn smooth_root_path(x: &Tensor, valid: usize, hz: f64) -> Result<Tensor> {
+    let (_, frames, dim) = x.dims3()?;
+    let mut rows = x.flatten_all()?.to_vec1::<f32>()?;
+    filter::low_pass(&mut rows[..valid * dim], dim, &[0, 2], hz, MODEL_FPS);
+    Ok(Tensor::from_vec(rows, (1, frames, dim), x.device())?)
 }
 
 /// R (with condition X) and U (null condition) on the same noisy motion, as one batch of two.
