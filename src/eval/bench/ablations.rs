@@ -13,7 +13,7 @@ use serde::{Deserialize, Serialize};
 
 use super::cases::make_cases;
 use super::clips::real_clips;
-use super::evaluate::{check_inputs, evaluate, par_map, summarize, EvalConfig, RealSet, FID_BOOTSTRAP_REPS};
+use super::evaluate::{check_inputs, evaluate, mean, par_map, summarize, EvalConfig, RealSet, FID_BOOTSTRAP_REPS};
 use super::{load_encoder, sig3, with_ext, BenchOptions};
 use crate::eval::encoder::MotionEncoder;
 use crate::model::refine::SamplerSummary;
@@ -42,6 +42,12 @@ pub struct AblationRow {
     pub jitter: f64,
     pub footskate: f64,
     pub ke: f64,
+    /// Mean joint speed in the hip's frame ÷ the real clips'.
+    #[serde(default)]
+    pub speed_ratio: f64,
+    /// Pose-speed Fréchet distance against the real windows.
+    #[serde(default)]
+    pub pose_speed_fd: f64,
     pub seconds_per_clip: f64,
 }
 
@@ -137,6 +143,7 @@ pub fn run_ablations_with(opts: &BenchOptions, prior: &Prior, encoder: &MotionEn
     let real = RealSet::new(encoder, &cases)?;
     let all: Vec<usize> = (0..cases.len()).collect();
     let summaries = par_map(&runs, opts.threads, |run| summarize(run, &real, &all, opts.seed));
+    let real_speed = mean(real.scored.iter().map(|s| s.scores.joint_speed));
     let rows: Vec<AblationRow> = configs
         .iter()
         .zip(summaries)
@@ -153,6 +160,8 @@ pub fn run_ablations_with(opts: &BenchOptions, prior: &Prior, encoder: &MotionEn
             jitter: e.means.jitter,
             footskate: e.means.footskate,
             ke: e.means.ke,
+            speed_ratio: e.means.joint_speed / real_speed,
+            pose_speed_fd: e.pose_speed_fd,
             seconds_per_clip: e.seconds,
         })
         .collect();
@@ -184,11 +193,11 @@ pub fn ablation_markdown(r: &AblationReport) -> String {
     s.push_str(&format!("- model: {}; FID encoder: {}; FID interval: 95% bootstrap, {FID_BOOTSTRAP_REPS} reps\n", r.model, r.encoder));
     s.push_str("- N is in sampler steps; \"N/1000\" is the same interval on the paper's 1000-step schedule\n\n");
     s.push_str(
-        "| Configuration | c | N/1000 | FID ↓ [95% CI] | Jitter ↓ | FootSkate ↓ | KE ↓ | s/clip |\n|---|---|---|---|---|---|---|---|\n",
+        "| Configuration | c | N/1000 | FID ↓ [95% CI] | Jitter ↓ | FootSkate ↓ | KE ↓ | speed ÷ real | PS-FD ↓ | s/clip |\n|---|---|---|---|---|---|---|---|---|---|\n",
     );
     for x in &r.rows {
         s.push_str(&format!(
-            "| {} | {} | {} | {} [{}, {}] | {} | {} | {} | {} |\n",
+            "| {} | {} | {} | {} [{}, {}] | {} | {} | {} | {} | {} | {} |\n",
             x.label,
             x.c,
             x.interval_of_1000,
@@ -198,6 +207,8 @@ pub fn ablation_markdown(r: &AblationReport) -> String {
             sig3(x.jitter),
             sig3(x.footskate),
             sig3(x.ke),
+            sig3(x.speed_ratio),
+            sig3(x.pose_speed_fd),
             sig3(x.seconds_per_clip)
         ));
     }
