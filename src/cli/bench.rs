@@ -37,6 +37,9 @@ pub struct BenchArgs {
     /// Low-pass cut-off of the root's horizontal path in Hz (0: as sampled; default 4).
     #[arg(long)]
     pub root_path_hz: Option<f64>,
+    /// Leave the feet where the model put them (no pinning of floor contacts).
+    #[arg(long)]
+    pub no_foot_lock: bool,
     /// Run the ablations (refinement interval, anchored vs running, fast vs 1000-step) instead.
     #[arg(long, conflicts_with_all = ["speed", "denoiser"])]
     pub ablations: bool,
@@ -91,6 +94,7 @@ impl BenchArgs {
                     Some(hz) => (hz > 0.0).then_some(hz),
                     None => Some(ROOT_PATH_HZ),
                 },
+                foot_lock: !self.no_foot_lock,
                 ..SamplerConfig::of_kind(self.sampler)
             },
             model_dir: self.model.clone(),

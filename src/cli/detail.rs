@@ -56,6 +56,9 @@ pub struct DetailArgs {
     /// sidecar's, else the file's stepped keys, else auto for a dense file).
     #[arg(long)]
     pub keys: Option<KeySpec>,
+    /// Leave the feet where the model put them (no pinning of floor contacts).
+    #[arg(long)]
+    pub no_foot_lock: bool,
     /// Low-pass cut-off of the root's horizontal path in Hz (0: as sampled; default 4).
     #[arg(long)]
     pub root_path_hz: Option<f64>,
@@ -82,6 +85,7 @@ impl DetailArgs {
             no_ground_fix: self.no_ground_fix,
             fps: self.fps,
             root_path_hz: self.root_path_hz,
+            no_foot_lock: self.no_foot_lock,
         }
     }
 }

@@ -37,6 +37,9 @@ pub struct DetailRequest {
     /// Cut-off (Hz) of the root path's low-pass; 0 turns it off (default [`ROOT_PATH_HZ`]).
     #[serde(default)]
     pub root_path_hz: Option<f64>,
+    /// Leave feet sliding where the model put them (no contact pinning).
+    #[serde(default)]
+    pub no_foot_lock: bool,
 }
 
 /// Output rate of a key export (one frame per key, below [`KEY_EXPORT_FPS`]) unless `--fps` says.
@@ -107,6 +110,7 @@ impl DetailOptions {
         sampler.steps = request.steps.or(sidecar_sampler.map(|s| s.steps)).unwrap_or(sampler.steps);
         sampler.refine_every = request.refine_every.or(sidecar_sampler.map(|s| s.refine_every)).unwrap_or(sampler.refine_every);
         sampler.ground_fix = !request.no_ground_fix;
+        sampler.foot_lock = !request.no_foot_lock;
         if let Some(hz) = request.root_path_hz {
             sampler.root_path_hz = (hz > 0.0).then_some(hz);
         }

@@ -19,9 +19,9 @@ use crate::model::diffusion;
 pub use crate::model::window::{carry_weight, joint_dims, tolerance_row, MethodParams, ModelKey, WindowProblem};
 use crate::model::{Cancelled, Denoiser, Prior};
 use crate::motion::features::{self, Normalizer, FEATURE_DIM, MODEL_FPS};
-use crate::motion::filter;
 use crate::motion::kinematics::{mat_to_6d, sixd_to_mat};
 use crate::motion::skeleton::NUM_JOINTS;
+use crate::motion::{contact, filter};
 
 pub use crate::model::method::SamplerKind;
 
@@ -37,6 +37,8 @@ pub struct SamplerConfig {
     /// Cut-off (Hz) of a zero-phase low-pass on the root's horizontal path of each sampled
     /// window; `None` keeps it as sampled. See [`ROOT_PATH_HZ`].
     pub root_path_hz: Option<f64>,
+    /// Pin feet through their floor contacts ([`contact::lock_feet`]).
+    pub foot_lock: bool,
 }
 
 /// A sampler as reports and benchmarks show it.
@@ -50,6 +52,8 @@ pub struct SamplerSummary {
     /// Cut-off of the root path's low-pass, Hz (absent: off).
     #[serde(default)]
     pub root_path_hz: Option<f64>,
+    #[serde(default)]
+    pub foot_lock: bool,
 }
 
 impl SamplerSummary {
@@ -61,10 +65,11 @@ impl SamplerSummary {
             refine_every: sampler.refine_every,
             ground_fix: sampler.ground_fix,
             root_path_hz: sampler.root_path_hz,
+            foot_lock: sampler.foot_lock,
         }
     }
 
-    /// One line, e.g. "ddim 50 steps, refine every 5, ground fix on, root path 4 Hz".
+    /// One line, e.g. "ddim 50 steps, refine every 5, ground fix on, root path 4 Hz, foot lock on".
     pub fn describe(&self) -> String {
         let root = self.root_path_hz.map_or("root path as sampled".to_string(), |hz| format!("root path {hz} Hz"));
         format!(
@@ -86,11 +91,25 @@ pub const ROOT_PATH_HZ: f64 = 4.0;
 impl SamplerConfig {
     /// 50 DDIM steps, refinement every 5 steps: 10 refinement events, as the paper's N=100 of 1000.
     pub fn fast() -> SamplerConfig {
-        SamplerConfig { kind: SamplerKind::Ddim, steps: 50, refine_every: 5, ground_fix: true, root_path_hz: Some(ROOT_PATH_HZ) }
+        SamplerConfig {
+            kind: SamplerKind::Ddim,
+            steps: 50,
+            refine_every: 5,
+            ground_fix: true,
+            root_path_hz: Some(ROOT_PATH_HZ),
+            foot_lock: true,
+        }
     }
     /// The paper's sampler: 1000 DDPM steps, refinement every 100.
     pub fn paper() -> SamplerConfig {
-        SamplerConfig { kind: SamplerKind::Ddpm, steps: 1000, refine_every: 100, ground_fix: true, root_path_hz: Some(ROOT_PATH_HZ) }
+        SamplerConfig {
+            kind: SamplerKind::Ddpm,
+            steps: 1000,
+            refine_every: 100,
+            ground_fix: true,
+            root_path_hz: Some(ROOT_PATH_HZ),
+            foot_lock: true,
+        }
     }
     /// The defaults of a sampler family.
     pub fn of_kind(kind: SamplerKind) -> SamplerConfig {
@@ -337,6 +356,7 @@ pub fn sample_window(
         Some(hz) => smooth_root_path(&out, problem.valid, hz)?,
         None => out,
     };
+    let out = if sampler.foot_lock { lock_feet(norm, &out, problem.valid)? } else { out };
     let out = constrain(out)?;
     let mut rows = raw(norm, &out)?;
     rows.truncate(problem.valid * FEATURE_DIM);
@@ -354,6 +374,16 @@ fn smooth_root_path(x: &Tensor, valid: usize, hz: f64) -> Result<Tensor> {
     let mut rows = x.flatten_all()?.to_vec1::<f32>()?;
     filter::low_pass(&mut rows[..valid * dim], dim, &[0, 2], hz, MODEL_FPS);
     Ok(Tensor::from_vec(rows, (1, frames, dim), x.device())?)
+}
+
+/// [`contact::lock_feet`] on the first `valid` frames of the normalised window `x` [1, frames, dim].
+fn lock_feet(norm: &Normalizer, x: &Tensor, valid: usize) -> Result<Tensor> {
+    let frames = x.dim(1)?;
+    let mut rows = raw(norm, x)?;
+    let mut motion = features::from_features(&rows[..valid * FEATURE_DIM], MODEL_FPS, [0.0, 0.0]);
+    contact::lock_feet(&mut motion);
+    rows[..valid * FEATURE_DIM].copy_from_slice(&features::to_features(&motion, Some([0.0, 0.0])).0);
+    to_tensor(&normalized(norm, &rows), 1, frames)
 }
 
 /// R (with condition X) and U (null condition) on the same noisy motion, as one batch of two.

@@ -39,7 +39,7 @@ pub fn end_site_point(joint: usize) -> usize {
 }
 
 /// Per foot ([left, right]) and frame: ankle and toe positions in metres.
-fn foot_points(m: &CanonicalMotion) -> [Vec<[Vec3; 2]>; 2] {
+pub(crate) fn foot_points(m: &CanonicalMotion) -> [Vec<[Vec3; 2]>; 2] {
     let feet = [index_of("lFoot").unwrap(), index_of("rFoot").unwrap()];
     let mut out = [Vec::with_capacity(m.len()), Vec::with_capacity(m.len())];
     for f in 0..m.len() {
@@ -52,7 +52,7 @@ fn foot_points(m: &CanonicalMotion) -> [Vec<[Vec3; 2]>; 2] {
 }
 
 /// Height of the lower of ankle and toe, and which of the two it is (0 ankle, 1 toe).
-fn lowest(p: &[Vec3; 2]) -> (f64, usize) {
+pub(crate) fn lowest(p: &[Vec3; 2]) -> (f64, usize) {
     if p[1][1] < p[0][1] {
         (p[1][1], 1)
     } else {
@@ -73,7 +73,7 @@ pub fn percentile(values: &[f64], q: f64) -> f64 {
     v[i] + (pos - i as f64) * (v[k] - v[i])
 }
 
-fn floor_of(points: &[Vec<[Vec3; 2]>; 2]) -> f64 {
+pub(crate) fn floor_of(points: &[Vec<[Vec3; 2]>; 2]) -> f64 {
     let heights: Vec<f64> = points.iter().flat_map(|foot| foot.iter().map(|p| lowest(p).0)).collect();
     percentile(&heights, FLOOR_PERCENTILE)
 }

@@ -2,6 +2,7 @@
 //! No tensors and no model here; everything above builds on it.
 
 pub mod bvh;
+pub mod contact;
 pub mod features;
 pub mod filter;
 pub mod kinematics;

@@ -1,0 +1,131 @@
+//! Foot contact cleanup: a foot that touches the floor stays where it touched it.
+//!
+//! Contacts are the foot-skate metric's own ([`metrics::foot_skate`]): the foot's lowest point
+//! (ankle or toe) within [`metrics::CONTACT_HEIGHT_M`] of the clip's floor. A run of at least
+//! [`MIN_CONTACT_S`] of such frames, slower than [`LOCK_SPEED_MS`] (a swinging foot skimming the
+//! floor is not a contact), is pinned: the ankle's horizontal position is held at the run's mean,
+//! by two-bone IK on thigh and shin that keeps the foot's world rotation, eased in and out over
+//! [`EASE_S`]. Heights are left alone (the ground fix owns them).
+
+use crate::motion::kinematics::{add, cross, dot, mat_mul, mat_vec, norm, normalize, rotation_between, scale, sub, transpose, Mat3, Vec3};
+use crate::motion::metrics;
+use crate::motion::retarget::CanonicalMotion;
+use crate::motion::skeleton::{index_of, parents};
+
+/// Shortest contact that is pinned, seconds.
+pub const MIN_CONTACT_S: f64 = 0.1;
+/// Fastest horizontal speed (m/s) of a touching foot still taken as planted. Chosen on 30
+/// held-out bench clips (README, Results): 1 m/s pinned too little (the sampler's feet slide
+/// faster than that), 2.5 m/s brought FootSkate from 0.51 to 0.24 (real 0.17) and joint speed
+/// from 0.70 to 0.98 × real, 3 m/s began to pin swinging feet (pose-speed FD rose).
+pub const LOCK_SPEED_MS: f64 = 2.5;
+/// Time over which a pin is eased in before a contact and out after it, seconds.
+pub const EASE_S: f64 = 0.2;
+
+/// Pins both feet through their contacts; returns how many foot-frames were moved.
+pub fn lock_feet(m: &mut CanonicalMotion) -> usize {
+    if m.len() < 3 {
+        return 0;
+    }
+    let points = metrics::foot_points(m);
+    let floor = metrics::floor_of(&points);
+    if !floor.is_finite() {
+        return 0;
+    }
+    let min_run = (MIN_CONTACT_S * m.fps).ceil().max(2.0) as usize;
+    let ease = (EASE_S * m.fps).round() as usize;
+    let mut moved = 0;
+    for (side, foot) in ["l", "r"].iter().enumerate() {
+        let joints = [format!("{foot}Thigh"), format!("{foot}Shin"), format!("{foot}Foot")].map(|n| index_of(&n).unwrap());
+        let pts = &points[side];
+        let n = pts.len();
+        let speed = |f: usize| {
+            let (a, b) = if f + 1 < n { (f, f + 1) } else { (f - 1, f) };
+            let (_, k) = metrics::lowest(&pts[a]);
+            ((pts[b][k][0] - pts[a][k][0]).powi(2) + (pts[b][k][2] - pts[a][k][2]).powi(2)).sqrt() * m.fps
+        };
+        let contact: Vec<bool> =
+            (0..n).map(|f| metrics::lowest(&pts[f]).0 - floor < metrics::CONTACT_HEIGHT_M && speed(f) < LOCK_SPEED_MS).collect();
+        // Each frame's pin: (weight, anchor) of the strongest run reaching it.
+        let ankles: Vec<Vec3> = (0..n).map(|f| m.world(f).1[joints[2]]).collect();
+        let mut pin: Vec<(f64, Vec3)> = vec![(0.0, [0.0; 3]); n];
+        let mut f = 0;
+        while f < n {
+            if !contact[f] {
+                f += 1;
+                continue;
+            }
+            let start = f;
+            while f < n && contact[f] {
+                f += 1;
+            }
+            let end = f; // exclusive
+            if end - start < min_run {
+                continue;
+            }
+            let anchor = scale(ankles[start..end].iter().fold([0.0; 3], |s, a| add(s, *a)), 1.0 / (end - start) as f64);
+            let lo = start.saturating_sub(ease);
+            let hi = (end + ease).min(n);
+            for (g, p) in pin.iter_mut().enumerate().take(hi).skip(lo) {
+                let outside = if g < start { start - g } else { (g + 1).saturating_sub(end) };
+                let w = 1.0 - outside as f64 / (ease + 1) as f64;
+                if w > p.0 {
+                    *p = (w, anchor);
+                }
+            }
+        }
+        for (g, &(w, anchor)) in pin.iter().enumerate() {
+            if w <= 0.0 {
+                continue;
+            }
+            let a = ankles[g];
+            let target = [a[0] + w * (anchor[0] - a[0]), a[1], a[2] + w * (anchor[2] - a[2])];
+            two_bone_ik(m, g, joints, target);
+            moved += 1;
+        }
+    }
+    moved
+}
+
+/// Turns thigh and shin of frame `f` so the ankle (`joints[2]`) reaches `target` (as close as
+/// the leg's length allows), keeping the foot's world rotation.
+fn two_bone_ik(m: &mut CanonicalMotion, f: usize, [thigh, shin, foot]: [usize; 3], target: Vec3) {
+    let (world, pos) = m.world(f);
+    let (a, b, c) = (pos[thigh], pos[shin], pos[foot]);
+    let (upper, lower) = (norm(sub(b, a)), norm(sub(c, b)));
+    if upper < 1e-6 || lower < 1e-6 {
+        return;
+    }
+    let reach = norm(sub(target, a)).clamp((upper - lower).abs() + 1e-3, upper + lower - 1e-3);
+    // The knee: open or close it about its hinge until thigh-to-ankle is `reach` long.
+    let (to_hip, to_ankle) = (sub(a, b), sub(c, b));
+    let mut hinge = cross(to_hip, to_ankle);
+    if norm(hinge) < 1e-6 {
+        hinge = mat_vec(&world[thigh], [1.0, 0.0, 0.0]);
+    }
+    let hinge = normalize(hinge);
+    let angle_now = (dot(to_hip, to_ankle) / (upper * lower)).clamp(-1.0, 1.0).acos();
+    let angle_wanted = ((upper * upper + lower * lower - reach * reach) / (2.0 * upper * lower)).clamp(-1.0, 1.0).acos();
+    let knee = axis_angle(hinge, angle_wanted - angle_now);
+    let ankle = add(b, mat_vec(&knee, to_ankle));
+    // The hip: swing the whole leg so the ankle points at the target.
+    let swing = rotation_between(sub(ankle, a), sub(target, a));
+    let thigh_world = mat_mul(&swing, &world[thigh]);
+    let shin_world = mat_mul(&swing, &mat_mul(&knee, &world[shin]));
+    let parent_world = parents()[thigh].map(|p| world[p]).unwrap_or(crate::motion::kinematics::IDENTITY);
+    m.rot[f][thigh] = mat_mul(&transpose(&parent_world), &thigh_world);
+    m.rot[f][shin] = mat_mul(&transpose(&thigh_world), &shin_world);
+    m.rot[f][foot] = mat_mul(&transpose(&shin_world), &world[foot]);
+}
+
+/// Rotation by `angle` radians about the unit vector `axis` (Rodrigues).
+fn axis_angle(axis: Vec3, angle: f64) -> Mat3 {
+    let (s, c) = angle.sin_cos();
+    let [x, y, z] = axis;
+    let t = 1.0 - c;
+    [
+        [t * x * x + c, t * x * y - s * z, t * x * z + s * y],
+        [t * x * y + s * z, t * y * y + c, t * y * z - s * x],
+        [t * x * z - s * y, t * y * z + s * x, t * z * z + c],
+    ]
+}

@@ -1,0 +1,79 @@
+//! Foot contact cleanup: planted feet stay put, the rest of the body is left alone.
+
+use unblock::motion::contact::lock_feet;
+use unblock::motion::kinematics::{axis_rotation, mat_mul, rotation_angle_deg, transpose, IDENTITY};
+use unblock::motion::retarget::CanonicalMotion;
+use unblock::motion::skeleton::{index_of, NUM_JOINTS};
+
+const FPS: f64 = 20.0;
+
+/// A crouched stance (knees bent 40°) whose hips glide forward `glide_cm` over one second: both
+/// feet slide along the floor with them. With `lift_right`, the right foot is held 20 cm up.
+fn gliding_crouch(glide_cm: f64, lift_right: bool) -> CanonicalMotion {
+    let frames = 20;
+    let mut rot = Vec::new();
+    let mut root = Vec::new();
+    for f in 0..frames {
+        let mut r = [IDENTITY; NUM_JOINTS];
+        for side in ["l", "r"] {
+            r[index_of(&format!("{side}Thigh")).unwrap()] = axis_rotation(0, -20.0);
+            r[index_of(&format!("{side}Shin")).unwrap()] = axis_rotation(0, 40.0);
+            r[index_of(&format!("{side}Foot")).unwrap()] = axis_rotation(0, -20.0);
+        }
+        if lift_right {
+            r[index_of("rThigh").unwrap()] = axis_rotation(0, -60.0);
+            r[index_of("rShin").unwrap()] = axis_rotation(0, 80.0);
+        }
+        rot.push(r);
+        root.push([0.0, 80.0, glide_cm * f as f64 / (frames - 1) as f64]);
+    }
+    CanonicalMotion { fps: FPS, rot, root }
+}
+
+fn ankle(m: &CanonicalMotion, f: usize, side: &str) -> [f64; 3] {
+    m.world(f).1[index_of(&format!("{side}Foot")).unwrap()]
+}
+
+#[test]
+fn a_sliding_planted_foot_is_pinned_and_keeps_its_height_and_rotation() {
+    let before = gliding_crouch(10.0, false);
+    let mut after = before.clone();
+    assert!(lock_feet(&mut after) > 0);
+    for side in ["l", "r"] {
+        let slid = (ankle(&before, 19, side)[2] - ankle(&before, 0, side)[2]).abs();
+        assert!(slid > 9.0, "the fixture's foot slides {slid} cm");
+        let z: Vec<f64> = (0..20).map(|f| ankle(&after, f, side)[2]).collect();
+        let spread = z.iter().cloned().fold(f64::MIN, f64::max) - z.iter().cloned().fold(f64::MAX, f64::min);
+        assert!(spread < 0.5, "{side} ankle still moves {spread:.2} cm: {z:?}");
+        let foot = index_of(&format!("{side}Foot")).unwrap();
+        for f in 0..20 {
+            assert!((ankle(&after, f, side)[1] - ankle(&before, f, side)[1]).abs() < 0.5, "{side} ankle height changed at {f}");
+            let (wb, wa) = (before.world(f).0[foot], after.world(f).0[foot]);
+            assert!(rotation_angle_deg(&mat_mul(&transpose(&wb), &wa)) < 0.01, "{side} foot turned at {f}");
+        }
+    }
+    // The hips and everything above them are untouched.
+    assert_eq!(after.root, before.root);
+    for f in 0..20 {
+        for j in ["hip", "abdomen", "chest", "neck", "head", "lShldr", "rForeArm"] {
+            let j = index_of(j).unwrap();
+            assert_eq!(after.rot[f][j], before.rot[f][j]);
+        }
+    }
+}
+
+#[test]
+fn a_foot_off_the_floor_and_a_fast_slide_are_left_alone() {
+    let before = gliding_crouch(10.0, true);
+    let mut after = before.clone();
+    lock_feet(&mut after);
+    let r_thigh = index_of("rThigh").unwrap();
+    for f in 0..20 {
+        assert_eq!(after.rot[f][r_thigh], before.rot[f][r_thigh], "the lifted foot moved at {f}");
+    }
+    // 3 m in one second: a swing, not a planted foot.
+    let before = gliding_crouch(300.0, false);
+    let mut after = before.clone();
+    assert_eq!(lock_feet(&mut after), 0);
+    assert_eq!(after.rot, before.rot);
+}
