@@ -72,12 +72,14 @@ impl SamplerSummary {
     /// One line, e.g. "ddim 50 steps, refine every 5, ground fix on, root path 4 Hz, foot lock on".
     pub fn describe(&self) -> String {
         let root = self.root_path_hz.map_or("root path as sampled".to_string(), |hz| format!("root path {hz} Hz"));
+        let on = |b: bool| if b { "on" } else { "off" };
         format!(
-            "{} {} steps, refine every {}, ground fix {}, {root}",
+            "{} {} steps, refine every {}, ground fix {}, {root}, foot lock {}",
             self.kind,
             self.steps,
             self.refine_every,
-            if self.ground_fix { "on" } else { "off" }
+            on(self.ground_fix),
+            on(self.foot_lock)
         )
     }
 }
