@@ -77,3 +77,31 @@ fn a_foot_off_the_floor_and_a_fast_slide_are_left_alone() {
     assert_eq!(lock_feet(&mut after), 0);
     assert_eq!(after.rot, before.rot);
 }
+
+#[test]
+fn a_straight_leg_through_the_floor_bends_its_knee_forward_and_the_hips_stay() {
+    use unblock::motion::contact::lift_feet_to_floor;
+    let mut m = gliding_crouch(0.0, false);
+    for side in ["l", "r"] {
+        for j in ["Thigh", "Shin", "Foot"] {
+            m.rot[0][index_of(&format!("{side}{j}")).unwrap()] = IDENTITY;
+        }
+    }
+    let lowest = |m: &CanonicalMotion| m.world_points(0).iter().map(|p| p[1]).fold(f64::INFINITY, f64::min);
+    let floor = lowest(&m) + 8.0;
+    let root = m.root[0];
+    let left_over = lift_feet_to_floor(&mut m, 0, floor);
+    assert!(left_over < 0.1, "still {left_over} cm below");
+    assert!(lowest(&m) > floor - 0.1, "lowest point {} under the floor {floor}", lowest(&m));
+    assert_eq!(m.root[0], root, "the hips moved");
+    // Knees forward of the hips and ankles behind the knees: a human knee, not a hyperextension.
+    let (_, pos) = m.world(0);
+    for side in ["l", "r"] {
+        let (hip, knee, ankle) = (
+            pos[index_of(&format!("{side}Thigh")).unwrap()],
+            pos[index_of(&format!("{side}Shin")).unwrap()],
+            pos[index_of(&format!("{side}Foot")).unwrap()],
+        );
+        assert!(knee[2] > hip[2] && ankle[2] < knee[2], "{side}: hip {hip:?} knee {knee:?} ankle {ankle:?}");
+    }
+}

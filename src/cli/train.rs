@@ -27,8 +27,9 @@ pub struct TrainArgs {
     /// Mocap folder (default: $UNBLOCK_MOCAP or ../shared/mocap).
     #[arg(long)]
     pub data: Option<PathBuf>,
-    /// Output folder (weights, config, optimizer state, log.csv, loss.png, ema/).
-    #[arg(long, default_value = "models/default")]
+    /// Output folder (weights, config, optimizer state, log.csv, loss.png, ema/); git-ignored by
+    /// default. Sampling uses `ema/` (copy it to models/default to ship it).
+    #[arg(long, default_value = "runs/train")]
     pub out: PathBuf,
     /// Total steps (a resumed run continues up to this).
     #[arg(long, default_value_t = 10000)]

@@ -25,6 +25,7 @@ use crate::model::refine::{self, MethodParams, ModelKey, SamplerSummary, WindowP
 use crate::model::{Prior, Progress};
 use crate::motion::bvh::Bvh;
 use crate::motion::bvh::BvhError;
+use crate::motion::contact;
 use crate::motion::features::MODEL_FPS;
 use crate::motion::features::{self, FEATURE_DIM};
 use crate::motion::metrics;
@@ -389,9 +390,10 @@ fn detail_checked(prior: &Prior, shot: &Shot, opts: &DetailOptions, progress: &m
     let out_frame = |f: usize| ((f as f64 * out_fps / fps).round() as usize).min(out_frames - 1);
     let mut file_rate = features::resample_to(&model_rate, out_fps, out_frames);
     if opts.sampler.ground_fix {
-        // Nothing goes through the blocking's floor (a one-joint IK: the root is lifted).
+        // Nothing goes through the blocking's floor: a foot below it bends its knee (the hips keep
+        // their keyed height); whatever is still below lifts the root.
         for f in 0..file_rate.len() {
-            let below = floor_cm - lowest_point_cm(&file_rate, f);
+            let below = contact::lift_feet_to_floor(&mut file_rate, f, floor_cm);
             if below > 0.0 {
                 file_rate.root[f][1] += below;
             }

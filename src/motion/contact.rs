@@ -5,7 +5,7 @@
 //! [`MIN_CONTACT_S`] of such frames, slower than [`LOCK_SPEED_MS`] (a swinging foot skimming the
 //! floor is not a contact), is pinned: the ankle's horizontal position is held at the run's mean,
 //! by two-bone IK on thigh and shin that keeps the foot's world rotation, eased in and out over
-//! [`EASE_S`]. Heights are left alone (the ground fix owns them).
+//! [`EASE_S`]. Heights are left alone here; [`lift_feet_to_floor`] is the ground fix's leg IK.
 
 use crate::motion::kinematics::{add, cross, dot, mat_mul, mat_vec, norm, normalize, rotation_between, scale, sub, transpose, Mat3, Vec3};
 use crate::motion::metrics;
@@ -87,6 +87,24 @@ pub fn lock_feet(m: &mut CanonicalMotion) -> usize {
     moved
 }
 
+/// Brings feet that go below `floor_cm` at frame `f` back onto it by bending their legs (IK,
+/// the hips stay where they are: their height is what the animator keyed); returns how far the
+/// body's lowest point is still below the floor (a hand, or a leg too short to reach).
+pub fn lift_feet_to_floor(m: &mut CanonicalMotion, f: usize, floor_cm: f64) -> f64 {
+    for foot in ["l", "r"] {
+        let joints = [format!("{foot}Thigh"), format!("{foot}Shin"), format!("{foot}Foot")].map(|n| index_of(&n).unwrap());
+        let (world, pos) = m.world(f);
+        let toe =
+            add(pos[joints[2]], mat_vec(&world[joints[2]], crate::motion::skeleton::CANONICAL[joints[2]].end_site.unwrap_or([0.0; 3])));
+        let below = floor_cm - pos[joints[2]][1].min(toe[1]);
+        if below > 0.0 {
+            let ankle = pos[joints[2]];
+            two_bone_ik(m, f, joints, [ankle[0], ankle[1] + below, ankle[2]]);
+        }
+    }
+    floor_cm - m.world_points(f).iter().map(|p| p[1]).fold(f64::INFINITY, f64::min)
+}
+
 /// Turns thigh and shin of frame `f` so the ankle (`joints[2]`) reaches `target` (as close as
 /// the leg's length allows), keeping the foot's world rotation.
 fn two_bone_ik(m: &mut CanonicalMotion, f: usize, [thigh, shin, foot]: [usize; 3], target: Vec3) {
@@ -101,7 +119,9 @@ fn two_bone_ik(m: &mut CanonicalMotion, f: usize, [thigh, shin, foot]: [usize; 3
     let (to_hip, to_ankle) = (sub(a, b), sub(c, b));
     let mut hinge = cross(to_hip, to_ankle);
     if norm(hinge) < 1e-6 {
-        hinge = mat_vec(&world[thigh], [1.0, 0.0, 0.0]);
+        // A straight leg: bend it as a knee bends (the canonical shin flexes about the thigh's
+        // +x, so the hinge of the interior angle is −x).
+        hinge = mat_vec(&world[thigh], [-1.0, 0.0, 0.0]);
     }
     let hinge = normalize(hinge);
     let angle_now = (dot(to_hip, to_ankle) / (upper * lower)).clamp(-1.0, 1.0).acos();
