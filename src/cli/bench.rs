@@ -9,7 +9,7 @@ use std::time::Duration;
 use anyhow::Result;
 use unblock::eval::bench::{self, BenchProgress, ProbeOptions, PROBE_TIMESTEPS};
 use unblock::model::method::SamplerKind;
-use unblock::model::refine::{SamplerConfig, ROOT_PATH_HZ};
+use unblock::model::refine::{root_path_cutoff, SamplerConfig, ROOT_PATH_HZ};
 use unblock::model::Progress;
 
 use crate::cli::progress::Bar;
@@ -90,10 +90,7 @@ impl BenchArgs {
             methods: self.methods.clone(),
             seed: self.seed,
             sampler: SamplerConfig {
-                root_path_hz: match self.root_path_hz {
-                    Some(hz) => (hz > 0.0).then_some(hz),
-                    None => Some(ROOT_PATH_HZ),
-                },
+                root_path_hz: root_path_cutoff(self.root_path_hz.unwrap_or(ROOT_PATH_HZ)),
                 foot_lock: !self.no_foot_lock,
                 ..SamplerConfig::of_kind(self.sampler)
             },

@@ -10,7 +10,7 @@ use crate::detail::error::DetailError;
 use crate::detail::sidecar::Sidecar;
 use crate::detail::Shot;
 use crate::model::method::{Method, SamplerKind};
-use crate::model::refine::{MethodParams, SamplerConfig};
+use crate::model::refine::{root_path_cutoff, MethodParams, SamplerConfig};
 use crate::motion::features::MODEL_FPS;
 
 /// Overrides as typed (every field optional: unset means "the sidecar's, else the default").
@@ -112,7 +112,7 @@ impl DetailOptions {
         sampler.ground_fix = !request.no_ground_fix;
         sampler.foot_lock = !request.no_foot_lock;
         if let Some(hz) = request.root_path_hz {
-            sampler.root_path_hz = (hz > 0.0).then_some(hz);
+            sampler.root_path_hz = root_path_cutoff(hz);
         }
         let width_s = request.softmask_width.unwrap_or(side.sampler.softmask_width);
         let method = match method {

@@ -90,6 +90,11 @@ impl SamplerSummary {
 /// bounce is in y, left alone), and the 30 held-out clips' joint speed and PS-FD were unchanged.
 pub const ROOT_PATH_HZ: f64 = 4.0;
 
+/// A root-path cut-off as flags and settings spell it: 0 turns the low-pass off.
+pub fn root_path_cutoff(hz: f64) -> Option<f64> {
+    (hz > 0.0).then_some(hz)
+}
+
 impl SamplerConfig {
     /// 50 DDIM steps, refinement every 5 steps: 10 refinement events, as the paper's N=100 of 1000.
     pub fn fast() -> SamplerConfig {

@@ -47,7 +47,8 @@ pub fn lock_feet(m: &mut CanonicalMotion) -> usize {
         let contact: Vec<bool> =
             (0..n).map(|f| metrics::lowest(&pts[f]).0 - floor < metrics::CONTACT_HEIGHT_M && speed(f) < LOCK_SPEED_MS).collect();
         // Each frame's pin: (weight, anchor) of the strongest run reaching it.
-        let ankles: Vec<Vec3> = (0..n).map(|f| m.world(f).1[joints[2]]).collect();
+        // The metric's points are metres; the ankle is their first (no second pass of FK).
+        let ankles: Vec<Vec3> = pts.iter().map(|p| scale(p[0], 100.0)).collect();
         let mut pin: Vec<(f64, Vec3)> = vec![(0.0, [0.0; 3]); n];
         let mut f = 0;
         while f < n {
