@@ -12,6 +12,7 @@
 //!   - [`motion::metrics`]: foot skating, jitter, key error, foot height / speed, Fréchet distance.
 //! - [`model`]: the prior; tensors, no user files.
 //!   - [`model::denoiser`]: the denoiser network (candle).
+//!   - [`model::ops`]: fused layer norm, softmax and broadcast adds with their own backward passes.
 //!   - [`model::diffusion`]: noise schedule and sampler steps.
 //!   - [`model::refine`]: sampling a window: constraint refinement and the method dispatch.
 //!   - [`model::baselines`]: output blending, soft masks, guidance and imputation baselines.

@@ -54,8 +54,9 @@ fn main() -> ExitCode {
     }
     let training = matches!(cli.command, Command::Train(_) | Command::TrainEncoder(_));
     // Sampling runs batch-1/2 forwards, where splitting matmuls over threads costs more than it
-    // saves (measured: ~20% slower); training keeps the default pool. Same thread count, same bytes.
-    if !training && std::env::var_os("RAYON_NUM_THREADS").is_none() {
+    // saves (measured: ~20% slower); `unblock train` splits each batch over its own threads
+    // (`--threads`), each running candle serially. The encoder's training keeps the pool.
+    if !matches!(cli.command, Command::TrainEncoder(_)) && std::env::var_os("RAYON_NUM_THREADS").is_none() {
         std::env::set_var("RAYON_NUM_THREADS", "1");
     }
     unblock::model::tune_matmul_threading();

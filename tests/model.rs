@@ -153,6 +153,28 @@ fn resume_continues_the_same_run() -> anyhow::Result<()> {
     Ok(())
 }
 
+/// Splitting each batch over threads (data parallel) trains the same run as one thread: every
+/// logged loss agrees to float rounding. (The weights are not compared: Adam turns rounding
+/// noise on gradients that are zero in exact arithmetic, such as the key bias's, into ±lr
+/// steps; the trainer's unit test compares the gradients themselves.)
+#[test]
+fn threads_split_the_batch_without_changing_the_run() -> anyhow::Result<()> {
+    let (one, three) = (tempfile::tempdir()?, tempfile::tempdir()?);
+    let run = |dir: &Path, threads: usize| -> anyhow::Result<Vec<f64>> {
+        let mut o = opts(dir, 10);
+        o.threads = threads;
+        o.jerk_weight = 1.0;
+        train(&Sines, &o)?;
+        Ok(read_log(&dir.join("log.csv"))?.iter().flat_map(|r| [r.train_loss, r.test_loss]).flatten().collect())
+    };
+    let (a, b) = (run(one.path(), 1)?, run(three.path(), 3)?);
+    assert_eq!(a.len(), b.len());
+    for (x, y) in a.iter().zip(&b) {
+        assert!((x - y).abs() <= 1e-4 * x.abs(), "losses {a:?} on 1 thread, {b:?} on 3");
+    }
+    Ok(())
+}
+
 #[test]
 fn gradients_reach_every_parameter() -> anyhow::Result<()> {
     let (model, _vm) = Denoiser::fresh(&tiny(), 5)?;
@@ -261,7 +283,7 @@ fn samplers_recover_a_perfect_prediction_and_are_seeded() -> anyhow::Result<()> 
 #[test]
 #[ignore]
 fn speed_report_default_cpu() -> anyhow::Result<()> {
-    let r = measure_speed(&ModelConfig::default_cpu(117, 60), 25)?;
+    let r = measure_speed(&ModelConfig::default_cpu(117, 60), 25, 0)?;
     println!("{r:#?}");
     Ok(())
 }

@@ -9,7 +9,7 @@ use std::time::Duration;
 use anyhow::Result;
 use unblock::eval::bench::{self, BenchProgress, ProbeOptions, PROBE_TIMESTEPS};
 use unblock::model::method::SamplerKind;
-use unblock::model::refine::{root_path_cutoff, SamplerConfig, ROOT_PATH_HZ};
+use unblock::model::refine::{low_pass_cutoff, SamplerConfig, ROOT_PATH_HZ, ROTATION_HZ};
 use unblock::model::Progress;
 
 use crate::cli::progress::Bar;
@@ -34,9 +34,12 @@ pub struct BenchArgs {
     pub out: Option<PathBuf>,
     #[arg(long, value_enum, default_value = "ddim")]
     pub sampler: SamplerKind,
-    /// Low-pass cut-off of the root's horizontal path in Hz (0: as sampled; default 4).
+    /// Low-pass cut-off of the root's horizontal path in Hz (0: as sampled; default 2).
     #[arg(long)]
     pub root_path_hz: Option<f64>,
+    /// Low-pass cut-off of the joint rotations in Hz (0: as sampled; default 8).
+    #[arg(long)]
+    pub rotation_hz: Option<f64>,
     /// Leave the feet where the model put them (no pinning of floor contacts).
     #[arg(long)]
     pub no_foot_lock: bool,
@@ -90,7 +93,8 @@ impl BenchArgs {
             methods: self.methods.clone(),
             seed: self.seed,
             sampler: SamplerConfig {
-                root_path_hz: root_path_cutoff(self.root_path_hz.unwrap_or(ROOT_PATH_HZ)),
+                root_path_hz: low_pass_cutoff(self.root_path_hz.unwrap_or(ROOT_PATH_HZ)),
+                rotation_hz: low_pass_cutoff(self.rotation_hz.unwrap_or(ROTATION_HZ)),
                 foot_lock: !self.no_foot_lock,
                 ..SamplerConfig::of_kind(self.sampler)
             },

@@ -59,9 +59,12 @@ pub struct DetailArgs {
     /// Leave the feet where the model put them (no pinning of floor contacts).
     #[arg(long)]
     pub no_foot_lock: bool,
-    /// Low-pass cut-off of the root's horizontal path in Hz (0: as sampled; default 4).
+    /// Low-pass cut-off of the root's horizontal path in Hz (0: as sampled; default 2).
     #[arg(long)]
     pub root_path_hz: Option<f64>,
+    /// Low-pass cut-off of the joint rotations in Hz (0: as sampled; default 8).
+    #[arg(long)]
+    pub rotation_hz: Option<f64>,
     /// Output frame rate (default: the input's, or 30 for a key export below 10 fps).
     #[arg(long)]
     pub fps: Option<f64>,
@@ -85,6 +88,7 @@ impl DetailArgs {
             no_ground_fix: self.no_ground_fix,
             fps: self.fps,
             root_path_hz: self.root_path_hz,
+            rotation_hz: self.rotation_hz,
             no_foot_lock: self.no_foot_lock,
         }
     }

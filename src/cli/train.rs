@@ -59,6 +59,10 @@ pub struct TrainArgs {
     /// Weight of the jerk (third frame difference) error next to the x0 error.
     #[arg(long, default_value_t = 0.0)]
     pub jerk_weight: f32,
+    /// Threads each step's batch is split over (0: every core). Another count gives the same
+    /// run up to float rounding; resume with the same count to continue it exactly.
+    #[arg(long, default_value_t = 0)]
+    pub threads: usize,
     #[arg(long, default_value = ".cache")]
     pub cache: PathBuf,
 }
@@ -94,6 +98,7 @@ pub fn train(a: &TrainArgs) -> Result<()> {
     opts.cond_drop = a.cond_drop;
     opts.ema_decay = a.ema;
     opts.jerk_weight = a.jerk_weight;
+    opts.threads = a.threads;
     let mut bar = Bar::new("train", Duration::ZERO);
     let summary = trainer::train_with_progress(&ds, &opts, &mut bar)?;
     drop(bar);

@@ -10,7 +10,7 @@ use crate::detail::error::DetailError;
 use crate::detail::sidecar::Sidecar;
 use crate::detail::Shot;
 use crate::model::method::{Method, SamplerKind};
-use crate::model::refine::{root_path_cutoff, MethodParams, SamplerConfig};
+use crate::model::refine::{low_pass_cutoff, MethodParams, SamplerConfig};
 use crate::motion::features::MODEL_FPS;
 
 /// Overrides as typed (every field optional: unset means "the sidecar's, else the default").
@@ -37,6 +37,9 @@ pub struct DetailRequest {
     /// Cut-off (Hz) of the root path's low-pass; 0 turns it off (default [`ROOT_PATH_HZ`]).
     #[serde(default)]
     pub root_path_hz: Option<f64>,
+    /// Cut-off (Hz) of the joint rotations' low-pass; 0 turns it off (default [`ROTATION_HZ`]).
+    #[serde(default)]
+    pub rotation_hz: Option<f64>,
     /// Leave feet sliding where the model put them (no contact pinning).
     #[serde(default)]
     pub no_foot_lock: bool,
@@ -81,9 +84,11 @@ impl DetailRequest {
                 return bad("fps", format!("must be in [1, 1000] frames per second, got {fps}"));
             }
         }
-        if let Some(hz) = self.root_path_hz {
-            if !(hz.is_finite() && hz >= 0.0) {
-                return bad("root_path_hz", format!("must be a frequency >= 0 (0: off), got {hz}"));
+        for (setting, value) in [("root_path_hz", self.root_path_hz), ("rotation_hz", self.rotation_hz)] {
+            if let Some(hz) = value {
+                if !(hz.is_finite() && hz >= 0.0) {
+                    return bad(setting, format!("must be a frequency >= 0 (0: off), got {hz}"));
+                }
             }
         }
         for (setting, v) in [("steps", self.steps), ("refine_every", self.refine_every)] {
@@ -112,7 +117,10 @@ impl DetailOptions {
         sampler.ground_fix = !request.no_ground_fix;
         sampler.foot_lock = !request.no_foot_lock;
         if let Some(hz) = request.root_path_hz {
-            sampler.root_path_hz = root_path_cutoff(hz);
+            sampler.root_path_hz = low_pass_cutoff(hz);
+        }
+        if let Some(hz) = request.rotation_hz {
+            sampler.rotation_hz = low_pass_cutoff(hz);
         }
         let width_s = request.softmask_width.unwrap_or(side.sampler.softmask_width);
         let method = match method {

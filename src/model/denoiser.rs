@@ -12,21 +12,23 @@
 //! Owns: [`ModelConfig`], [`Denoiser`] (construction, forward, deterministic init,
 //! save/load of `model.safetensors` + `config.json`) and the analytic FLOP count.
 //!
-//! candle 0.11 traps this module avoids on purpose: the fused `LayerNorm` and
-//! `softmax_last_dim` kernels have no backward pass (training silently stalls), so layer
-//! norm goes through `ops::layer_norm_slow` and softmax through `ops::softmax`.
+//! Layer norm, softmax and the broadcast adds go through [`crate::model::ops`]: candle 0.11's
+//! fused `LayerNorm` and `softmax_last_dim` have no backward pass, and its composed versions
+//! spent a third of a training step reducing gradients over broadcast dimensions. Linear layers
+//! run on the rows of a 2-D view for the same reason (see [`Dense`]).
 
 use std::collections::HashMap;
 use std::path::Path;
 
 use anyhow::{bail, Context};
-use candle_core::{DType, Device, Module, Tensor, D};
-use candle_nn::{Init, Linear, VarBuilder, VarMap};
+use candle_core::{DType, Device, Tensor};
+use candle_nn::{Init, VarBuilder, VarMap};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 use crate::model::diffusion::ScheduleConfig;
+use crate::model::ops;
 
 /// File names inside a model directory.
 pub const MODEL_FILE: &str = "model.safetensors";
@@ -162,18 +164,38 @@ impl Norm {
     }
 
     fn forward(&self, x: &Tensor) -> candle_core::Result<Tensor> {
-        candle_nn::ops::layer_norm_slow(x, &self.gain, &self.shift, 1e-5)
+        ops::layer_norm(x, &self.gain, &self.shift, 1e-5)
+    }
+}
+
+/// A linear layer applied to the last dimension. The input's leading dimensions are folded
+/// into rows first: candle_nn's `Linear` broadcasts the weight over a 3-D batch instead, and
+/// its backward then runs one small matmul per window and sums them (slowly) over the batch.
+struct Dense {
+    /// [out, in]
+    weight: Tensor,
+    bias: Tensor,
+}
+
+impl Dense {
+    fn forward(&self, x: &Tensor) -> candle_core::Result<Tensor> {
+        let (inp, out) = (self.weight.dim(1)?, self.weight.dim(0)?);
+        let mut shape = x.dims().to_vec();
+        let rows = x.elem_count() / inp.max(1);
+        let y = ops::add_bias(&x.reshape((rows, inp))?.matmul(&self.weight.t()?)?, &self.bias)?;
+        *shape.last_mut().unwrap() = out;
+        y.reshape(shape)
     }
 }
 
 struct EncoderLayer {
     norm1: Norm,
     /// Fused q, k, v projection: one matmul instead of three (matters at batch 1).
-    qkv: Linear,
-    out: Linear,
+    qkv: Dense,
+    out: Dense,
     norm2: Norm,
-    ff1: Linear,
-    ff2: Linear,
+    ff1: Dense,
+    ff2: Dense,
     heads: usize,
     activation: Activation,
 }
@@ -208,7 +230,7 @@ impl EncoderLayer {
         if let Some(bias) = key_bias {
             scores = scores.broadcast_add(bias)?;
         }
-        let attn = candle_nn::ops::softmax(&scores, D::Minus1)?;
+        let attn = ops::softmax_last_dim(&scores)?;
         let ctx = attn.matmul(&v)?.transpose(1, 2)?.contiguous()?.reshape((b, f, d))?;
         let x = (x + self.out.forward(&ctx)?)?;
         let h = self.norm2.forward(&x)?;
@@ -234,11 +256,11 @@ impl ParamRecorder<'_> {
 
     /// Linear layer; the weight init here only matters when no seeded init follows
     /// (see [`Denoiser::fresh`]), biases start at zero.
-    fn linear(&mut self, name: &str, inp: usize, out: usize) -> candle_core::Result<Linear> {
+    fn linear(&mut self, name: &str, inp: usize, out: usize) -> candle_core::Result<Dense> {
         let bound = 1.0 / (inp as f64).sqrt();
         let w = self.get(&format!("{name}.weight"), (out, inp), Init::Uniform { lo: -bound, up: bound })?;
         let b = self.get(&format!("{name}.bias"), out, Init::Const(0.0))?;
-        Ok(Linear::new(w, Some(b)))
+        Ok(Dense { weight: w, bias: b })
     }
 }
 
@@ -247,14 +269,14 @@ pub struct Denoiser {
     cfg: ModelConfig,
     /// Learned condition used where `cond_keep` = 0, shape [F, D].
     null_cond: Tensor,
-    input: Linear,
+    input: Dense,
     /// Learned positional embedding [F, d_model], initialised to the sinusoidal table.
     pos: Tensor,
-    time1: Linear,
-    time2: Linear,
+    time1: Dense,
+    time2: Dense,
     layers: Vec<EncoderLayer>,
     final_norm: Norm,
-    output: Linear,
+    output: Dense,
     params: Vec<(String, Tensor)>,
     /// Normalisation and schedule settings saved beside the weights (set with [`Denoiser::set_meta`]).
     pub meta: ModelMeta,
@@ -382,17 +404,19 @@ impl Denoiser {
         if fd != self.cfg.feature_dim || f > self.cfg.window_len {
             candle_core::bail!("x_t is [{b},{f},{fd}], model expects [B,<={},{}]", self.cfg.window_len, self.cfg.feature_dim);
         }
-        let null = self.null_cond.narrow(0, 0, f)?.unsqueeze(0)?;
+        let null = self.null_cond.narrow(0, 0, f)?;
         // The residual base B: the condition where it is kept, zero (the mean pose) elsewhere.
         let mut base = None;
         let cond = match cond {
-            None => null.broadcast_as((b, f, fd))?,
+            None => null.unsqueeze(0)?.broadcast_as((b, f, fd))?,
             Some(c) => {
-                // keep*cond + (1-keep)*null, per sample.
+                // keep*cond + (1-keep)*null, per sample; the null part as a [B,1]x[1,F*D]
+                // product so its gradient is one matmul rather than a sum over the batch.
                 let keep = cond_keep.to_dtype(DType::F32)?.reshape((b, 1, 1))?;
-                let drop = (1.0 - &keep)?;
+                let drop = (1.0 - &keep)?.reshape((b, 1))?;
                 let kept = c.broadcast_mul(&keep)?;
-                let mixed = (&kept + null.broadcast_mul(&drop)?)?;
+                let nulls = drop.matmul(&null.reshape((1, f * fd))?)?.reshape((b, f, fd))?;
+                let mixed = (&kept + nulls)?;
                 base = Some(kept);
                 mixed
             }
@@ -416,11 +440,11 @@ impl Denoiser {
             _ => x_t.clone(),
         };
         let inp = Tensor::cat(&[&y_t, &cond], 2)?;
-        let temb = self.time_embedding(&ts)?; // [B,1,d]
-        let pos = self.pos.narrow(0, 0, f)?.unsqueeze(0)?;
+        let temb = self.time_embedding(&ts)?; // [B,d]
+        let pos = self.pos.narrow(0, 0, f)?;
         // Timestep is added to every token rather than given as an extra token: same
         // effect for this size, and avoids a concat/narrow pair and a 61st attention row.
-        let mut h = self.input.forward(&inp)?.broadcast_add(&pos)?.broadcast_add(&temb)?;
+        let mut h = ops::add_per_block(&ops::add_bias(&self.input.forward(&inp)?, &pos)?, &temb)?;
         let key_bias = match mask {
             None => None,
             Some(m) => Some(((m.to_dtype(DType::F32)? - 1.0)? * 1e9)?.reshape((b, 1, 1, f))?),
@@ -441,7 +465,7 @@ impl Denoiser {
         }
     }
 
-    /// Sinusoidal embedding of the timesteps, then a 2-layer MLP: [B] -> [B,1,d].
+    /// Sinusoidal embedding of the timesteps, then a 2-layer MLP: [B] -> [B,d].
     fn time_embedding(&self, ts: &[f32]) -> candle_core::Result<Tensor> {
         let d = self.cfg.d_model;
         let b = ts.len();
@@ -459,7 +483,7 @@ impl Denoiser {
         }
         let emb = Tensor::from_vec(emb, (b, d), &Device::Cpu)?;
         let h = self.time1.forward(&emb)?.silu()?;
-        self.time2.forward(&h)?.unsqueeze(1)
+        self.time2.forward(&h)
     }
 
     /// Writes `dir/model.safetensors` and `dir/config.json` (each atomically).

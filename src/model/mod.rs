@@ -6,6 +6,7 @@ pub mod baselines;
 pub mod denoiser;
 pub mod diffusion;
 pub mod method;
+pub mod ops;
 pub mod prior;
 pub mod progress;
 pub mod refine;

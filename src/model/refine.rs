@@ -18,7 +18,7 @@ use crate::model::baselines;
 use crate::model::diffusion;
 pub use crate::model::window::{carry_weight, joint_dims, tolerance_row, MethodParams, ModelKey, WindowProblem};
 use crate::model::{Cancelled, Denoiser, Prior};
-use crate::motion::features::{self, Normalizer, FEATURE_DIM, MODEL_FPS};
+use crate::motion::features::{self, Normalizer, FEATURE_DIM, MODEL_FPS, ROOT_DIMS};
 use crate::motion::kinematics::{mat_to_6d, sixd_to_mat};
 use crate::motion::skeleton::NUM_JOINTS;
 use crate::motion::{contact, filter};
@@ -37,6 +37,9 @@ pub struct SamplerConfig {
     /// Cut-off (Hz) of a zero-phase low-pass on the root's horizontal path of each sampled
     /// window; `None` keeps it as sampled. See [`ROOT_PATH_HZ`].
     pub root_path_hz: Option<f64>,
+    /// Cut-off (Hz) of the same low-pass on every joint rotation, before the foot lock; `None`
+    /// keeps them as sampled. See [`ROTATION_HZ`].
+    pub rotation_hz: Option<f64>,
     /// Pin feet through their floor contacts ([`contact::lock_feet`]).
     pub foot_lock: bool,
 }
@@ -52,6 +55,9 @@ pub struct SamplerSummary {
     /// Cut-off of the root path's low-pass, Hz (absent: off).
     #[serde(default)]
     pub root_path_hz: Option<f64>,
+    /// Cut-off of the rotations' low-pass, Hz (absent: off).
+    #[serde(default)]
+    pub rotation_hz: Option<f64>,
     #[serde(default)]
     pub foot_lock: bool,
 }
@@ -65,16 +71,19 @@ impl SamplerSummary {
             refine_every: sampler.refine_every,
             ground_fix: sampler.ground_fix,
             root_path_hz: sampler.root_path_hz,
+            rotation_hz: sampler.rotation_hz,
             foot_lock: sampler.foot_lock,
         }
     }
 
-    /// One line, e.g. "ddim 50 steps, refine every 5, ground fix on, root path 4 Hz, foot lock on".
+    /// One line, e.g. "ddim 50 steps, refine every 5, ground fix on, root path 2 Hz, rotations
+    /// 8 Hz, foot lock on".
     pub fn describe(&self) -> String {
         let root = self.root_path_hz.map_or("root path as sampled".to_string(), |hz| format!("root path {hz} Hz"));
+        let rotations = self.rotation_hz.map_or("rotations as sampled".to_string(), |hz| format!("rotations {hz} Hz"));
         let on = |b: bool| if b { "on" } else { "off" };
         format!(
-            "{} {} steps, refine every {}, ground fix {}, {root}, foot lock {}",
+            "{} {} steps, refine every {}, ground fix {}, {root}, {rotations}, foot lock {}",
             self.kind,
             self.steps,
             self.refine_every,
@@ -84,14 +93,25 @@ impl SamplerSummary {
     }
 }
 
-/// Default cut-off of the root's horizontal path. Measured: nearly all of the sampler's jitter
-/// is white error left in the root's x and z (their features span metres, so the model's small
-/// normalised error is centimetres); a pelvis path has almost no content above 4 Hz (the step
-/// bounce is in y, left alone), and the 30 held-out clips' joint speed and PS-FD were unchanged.
-pub const ROOT_PATH_HZ: f64 = 4.0;
+/// Default cut-off of the root's horizontal path. Measured: most of the sampler's jitter is
+/// white error left in the root's x and z (their features span metres, so the model's small
+/// normalised error is centimetres); the step bounce is in y, left alone. On 20 held-out clips
+/// the root's x, z jerk was 700-900 m/s³ as sampled, 150 at 4 Hz and 40-50 at 2 Hz (real: 25-30),
+/// while the same 2 Hz filter moves the real clips' root paths by 0.6 cm rms (2.4 cm at most);
+/// against 4 Hz it lowered Jitter 364 → 244 and FootSkate 0.28 → 0.21 with joint speed and
+/// PS-FD unchanged (README, Results).
+pub const ROOT_PATH_HZ: f64 = 2.0;
 
-/// A root-path cut-off as flags and settings spell it: 0 turns the low-pass off.
-pub fn root_path_cutoff(hz: f64) -> Option<f64> {
+/// Default cut-off of the joint rotations' low-pass. What jitter the root path leaves is in the
+/// rotations, most in hands and feet (2-3× real's jerk). On 20 held-out clips (root path 2 Hz):
+/// 8 Hz took Jitter 244 → 215 and 6 Hz → 191, FootSkate, KE and PS-FD unchanged, joint speed
+/// 0.95 → 0.94 / 0.93 × real; on all 100 bench clips 6 Hz left joint speed at 0.896 × real,
+/// under the 0.9 the motion should keep, so 8 Hz. Run after the foot lock it would undo some
+/// of the pinning (6 Hz: FootSkate 0.21 → 0.23), so it runs before.
+pub const ROTATION_HZ: f64 = 8.0;
+
+/// A low-pass cut-off as flags and settings spell it: 0 turns the low-pass off.
+pub fn low_pass_cutoff(hz: f64) -> Option<f64> {
     (hz > 0.0).then_some(hz)
 }
 
@@ -104,6 +124,7 @@ impl SamplerConfig {
             refine_every: 5,
             ground_fix: true,
             root_path_hz: Some(ROOT_PATH_HZ),
+            rotation_hz: Some(ROTATION_HZ),
             foot_lock: true,
         }
     }
@@ -115,6 +136,7 @@ impl SamplerConfig {
             refine_every: 100,
             ground_fix: true,
             root_path_hz: Some(ROOT_PATH_HZ),
+            rotation_hz: Some(ROTATION_HZ),
             foot_lock: true,
         }
     }
@@ -360,7 +382,11 @@ pub fn sample_window(
     };
     // Smoothed before the exact constraints, so imposed keys and carried frames stay exact.
     let out = match sampler.root_path_hz {
-        Some(hz) => smooth_root_path(&out, problem.valid, hz)?,
+        Some(hz) => low_pass_columns(&out, problem.valid, &[0, 2], hz)?,
+        None => out,
+    };
+    let out = match sampler.rotation_hz {
+        Some(hz) => low_pass_columns(&out, problem.valid, &(ROOT_DIMS..FEATURE_DIM).collect::<Vec<_>>(), hz)?,
         None => out,
     };
     let out = if sampler.foot_lock { lock_feet(norm, &out, problem.valid)? } else { out };
@@ -373,13 +399,13 @@ pub fn sample_window(
     Ok(SampledWindow { features: rows, refined_keys: refined })
 }
 
-/// The root's horizontal path (x, z) of the first `valid` frames of `x` [1, frames, dim],
-/// low-passed at `hz`. On normalised features: normalisation is affine per feature, so this is
-/// the same filter as in metres.
-fn smooth_root_path(x: &Tensor, valid: usize, hz: f64) -> Result<Tensor> {
+/// Feature `columns` of the first `valid` frames of `x` [1, frames, dim] low-passed at `hz` (the
+/// root's x, z path; the rotations). On normalised features: normalisation is affine per
+/// feature, so this is the same filter as on raw values; rows are re-orthonormalised later.
+fn low_pass_columns(x: &Tensor, valid: usize, columns: &[usize], hz: f64) -> Result<Tensor> {
     let (_, frames, dim) = x.dims3()?;
     let mut rows = x.flatten_all()?.to_vec1::<f32>()?;
-    filter::low_pass(&mut rows[..valid * dim], dim, &[0, 2], hz, MODEL_FPS);
+    filter::low_pass(&mut rows[..valid * dim], dim, columns, hz, MODEL_FPS);
     Ok(Tensor::from_vec(rows, (1, frames, dim), x.device())?)
 }
 

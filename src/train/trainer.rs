@@ -104,6 +104,11 @@ pub struct TrainOptions {
     /// Stop with a checkpoint once this step is reached, as if killed there (time-boxed
     /// sessions, resume tests). The lr schedule still follows `steps`.
     pub stop_after: Option<usize>,
+    /// Threads a step's batch is split over (data parallel: each runs forward and backward on
+    /// its share, the gradients are summed); 0 = every core. The same count gives the same
+    /// weights; another count differs only by float rounding.
+    #[serde(default)]
+    pub threads: usize,
     pub model: ModelConfig,
     pub schedule: ScheduleConfig,
 }
@@ -132,6 +137,7 @@ impl TrainOptions {
             eval_batches: 4,
             log_every: 10,
             stop_after: None,
+            threads: 0,
             model,
             schedule: ScheduleConfig::default(),
         }
@@ -255,14 +261,25 @@ impl AdamW {
     }
 
     /// Applies one update; returns the global gradient norm before clipping.
-    /// A parameter without a gradient is an error: it would silently never train.
     pub fn step(&mut self, grads: &candle_core::backprop::GradStore, lr: f64, weight_decay: f64, grad_clip: f64) -> anyhow::Result<f64> {
-        let mut gs = Vec::with_capacity(self.params.len());
+        let gs = self.gradients(grads)?;
+        self.step_with(&gs, lr, weight_decay, grad_clip)
+    }
+
+    /// Every parameter's gradient, in the optimizer's order. A parameter without one is an
+    /// error: it would silently never train.
+    pub fn gradients(&self, grads: &candle_core::backprop::GradStore) -> anyhow::Result<Vec<Tensor>> {
+        self.params.iter().map(|(name, p)| grads.get(p.as_tensor()).cloned().with_context(|| format!("no gradient for {name}"))).collect()
+    }
+
+    /// As [`AdamW::step`] with the gradients given in the order of [`AdamW::gradients`].
+    pub fn step_with(&mut self, gs: &[Tensor], lr: f64, weight_decay: f64, grad_clip: f64) -> anyhow::Result<f64> {
+        if gs.len() != self.params.len() {
+            bail!("{} gradients for {} parameters", gs.len(), self.params.len());
+        }
         let mut sq = 0f64;
-        for (name, p) in &self.params {
-            let g = grads.get(p.as_tensor()).with_context(|| format!("no gradient for {name}"))?;
+        for g in gs {
             sq += g.sqr()?.sum_all()?.to_scalar::<f32>()? as f64;
-            gs.push(g.clone());
         }
         let norm = sq.sqrt();
         let scale = if grad_clip > 0.0 && norm > grad_clip { grad_clip / norm } else { 1.0 };
@@ -323,7 +340,30 @@ struct Prepared {
     mask: Tensor,
     /// False when every frame is real: the attention mask can then be skipped.
     has_padding: bool,
-    mask_sum: f64,
+    scale: LossScale,
+}
+
+/// Denominators of the loss terms: element counts of the real frames and of the runs of
+/// real frames each difference spans. Taken from the whole batch, so that the losses of a
+/// batch's shards add up to the batch's loss (and their gradients to its gradient).
+#[derive(Clone, Copy, Debug)]
+struct LossScale {
+    frames: f64,
+    /// For the first and third differences.
+    velocity: f64,
+    jerk: f64,
+}
+
+impl LossScale {
+    fn of(mask: &[f32], frames: usize, dim: usize) -> Self {
+        let runs = |order: usize| -> f64 {
+            let windows = mask.chunks_exact(frames);
+            let count: usize = windows.map(|w| w.windows(order + 1).filter(|run| run.iter().all(|&m| m != 0.0)).count()).sum();
+            (count * dim) as f64
+        };
+        let real = mask.iter().map(|&m| m as f64).sum::<f64>() * dim as f64;
+        LossScale { frames: real.max(1.0), velocity: runs(1).max(1.0), jerk: runs(3).max(1.0) }
+    }
 }
 
 fn prepare(batch: &Batch, frames: usize, dim: usize, sched: &Schedule, cond_drop: f32, rng: &mut ChaCha8Rng) -> anyhow::Result<Prepared> {
@@ -349,8 +389,75 @@ fn prepare(batch: &Batch, frames: usize, dim: usize, sched: &Schedule, cond_drop
         x0,
         mask,
         has_padding: batch.mask.iter().any(|&m| m == 0.0),
-        mask_sum: batch.mask.iter().map(|&m| m as f64).sum(),
+        scale: LossScale::of(&batch.mask, frames, dim),
     })
+}
+
+impl Prepared {
+    /// Windows `start..start + len` of the batch, keeping the whole batch's loss scale.
+    fn shard(&self, start: usize, len: usize) -> candle_core::Result<Prepared> {
+        let mask = self.mask.narrow(0, start, len)?;
+        Ok(Prepared {
+            x_t: self.x_t.narrow(0, start, len)?,
+            t: self.t.narrow(0, start, len)?,
+            cond: self.cond.narrow(0, start, len)?,
+            keep: self.keep.narrow(0, start, len)?,
+            x0: self.x0.narrow(0, start, len)?,
+            has_padding: self.has_padding && mask.flatten_all()?.to_vec1::<f32>()?.contains(&0.0),
+            mask,
+            scale: self.scale,
+        })
+    }
+}
+
+/// Loss and every parameter's gradient (in `opt`'s order) for one batch, its windows split
+/// over `threads` threads that each run forward and backward on their share.
+fn loss_and_gradients(
+    model: &Denoiser,
+    opt: &AdamW,
+    p: &Prepared,
+    velocity_weight: f32,
+    jerk_weight: f32,
+    threads: usize,
+) -> anyhow::Result<(f64, Vec<Tensor>)> {
+    let b = p.x0.dim(0)?;
+    let threads = threads.clamp(1, b.max(1));
+    let shard = |i: usize| -> anyhow::Result<(f64, Vec<Tensor>)> {
+        let (start, end) = (i * b / threads, (i + 1) * b / threads);
+        let part = if threads == 1 { None } else { Some(p.shard(start, end - start)?) };
+        let loss = loss_of(model, part.as_ref().unwrap_or(p), velocity_weight, jerk_weight)?;
+        let value = loss.to_scalar::<f32>()? as f64;
+        Ok((value, opt.gradients(&loss.backward()?)?))
+    };
+    let parts: Vec<anyhow::Result<(f64, Vec<Tensor>)>> = if threads == 1 {
+        vec![shard(0)]
+    } else {
+        std::thread::scope(|scope| {
+            let handles: Vec<_> = (1..threads).map(|i| scope.spawn(move || shard(i))).collect();
+            let mut parts = vec![shard(0)];
+            parts.extend(handles.into_iter().map(|h| h.join().unwrap_or_else(|_| Err(anyhow::anyhow!("a training thread panicked")))));
+            parts
+        })
+    };
+    let mut parts = parts.into_iter();
+    let (mut loss, mut grads) = parts.next().expect("at least one shard")?;
+    for part in parts {
+        let (l, g) = part?;
+        loss += l;
+        for (sum, g) in grads.iter_mut().zip(&g) {
+            *sum = (&*sum + g)?;
+        }
+    }
+    Ok((loss, grads))
+}
+
+/// The thread count a run uses: `threads`, or every core for 0.
+pub fn training_threads(threads: usize) -> usize {
+    if threads > 0 {
+        threads
+    } else {
+        std::thread::available_parallelism().map_or(1, |n| n.get())
+    }
 }
 
 /// Masked MSE on x0, plus `velocity_weight` times the masked MSE of first frame differences
@@ -358,22 +465,20 @@ fn prepare(batch: &Batch, frames: usize, dim: usize, sched: &Schedule, cond_drop
 fn loss_of(model: &Denoiser, p: &Prepared, velocity_weight: f32, jerk_weight: f32) -> candle_core::Result<Tensor> {
     let mask = if p.has_padding { Some(&p.mask) } else { None };
     let x0_hat = model.forward_masked(&p.x_t, &p.t, Some(&p.cond), &p.keep, mask)?;
-    let d = p.x0.dim(2)?;
-    let x0_loss = ((&x0_hat - &p.x0)?.sqr()?.broadcast_mul(&p.mask.unsqueeze(2)?)?.sum_all()? / (p.mask_sum * d as f64).max(1.0))?;
     let error = (&x0_hat - &p.x0)?;
-    let mut loss = x0_loss;
-    for (order, weight) in [(1, velocity_weight), (3, jerk_weight)] {
+    let mut loss = (error.sqr()?.broadcast_mul(&p.mask.unsqueeze(2)?)?.sum_all()? / p.scale.frames)?;
+    for (order, weight, count) in [(1, velocity_weight, p.scale.velocity), (3, jerk_weight, p.scale.jerk)] {
         if weight != 0.0 {
-            loss = (loss + (difference_mse(&error, &p.mask, order)? * weight as f64)?)?;
+            loss = (loss + (difference_sq_sum(&error, &p.mask, order)? * (weight as f64 / count))?)?;
         }
     }
     Ok(loss)
 }
 
-/// Mean square of the `order`-th frame difference of `error` [b, f, d], over runs of
+/// Sum of squares of the `order`-th frame difference of `error` [b, f, d], over runs of
 /// `order + 1` frames that are all real (mask [b, f]); zero when the window is too short.
-fn difference_mse(error: &Tensor, mask: &Tensor, order: usize) -> candle_core::Result<Tensor> {
-    let (_, f, d) = error.dims3()?;
+fn difference_sq_sum(error: &Tensor, mask: &Tensor, order: usize) -> candle_core::Result<Tensor> {
+    let f = error.dim(1)?;
     if f <= order {
         return Tensor::zeros((), error.dtype(), error.device());
     }
@@ -383,8 +488,7 @@ fn difference_mse(error: &Tensor, mask: &Tensor, order: usize) -> candle_core::R
         diff = (diff.narrow(1, 1, n)? - diff.narrow(1, 0, n)?)?;
         valid = (valid.narrow(1, 1, n)? * valid.narrow(1, 0, n)?)?;
     }
-    let count = (valid.sum_all()?.to_scalar::<f32>()? as f64 * d as f64).max(1.0);
-    diff.sqr()?.broadcast_mul(&valid.unsqueeze(2)?)?.sum_all()? / count
+    diff.sqr()?.broadcast_mul(&valid.unsqueeze(2)?)?.sum_all()
 }
 
 /// Keeps freed buffers in the heap instead of returning them to the OS.
@@ -564,6 +668,7 @@ pub fn train_with_progress(
     let mut log = std::fs::OpenOptions::new().append(true).open(&log_path)?;
 
     let end = opts.stop_after.map_or(opts.steps, |s| s.min(opts.steps));
+    let threads = training_threads(opts.threads);
     let started = Instant::now();
     let (frames, dim) = (source.window_len(), source.feature_dim());
 
@@ -588,13 +693,11 @@ pub fn train_with_progress(
         let mut rng = step_rng(opts.seed, s);
         let batch = source.sample(&mut rng, opts.batch_size, Split::Train);
         let p = prepare(&batch, frames, dim, &sched, opts.cond_drop, &mut rng)?;
-        let loss = loss_of(&model, &p, opts.velocity_weight, opts.jerk_weight)?;
-        let loss_v = loss.to_scalar::<f32>()? as f64;
+        let (loss_v, grads) = loss_and_gradients(&model, &opt, &p, opts.velocity_weight, opts.jerk_weight, threads)?;
         if !loss_v.is_finite() {
             bail!("loss became {loss_v} at step {s}");
         }
-        let grads = loss.backward()?;
-        opt.step(&grads, lr, opts.weight_decay, opts.grad_clip)?;
+        opt.step_with(&grads, lr, opts.weight_decay, opts.grad_clip)?;
         if let Some(ema) = &mut ema {
             ema.update(s)?;
         }
@@ -740,14 +843,17 @@ pub struct SpeedReport {
     pub forward_ms_median: f64,
     /// Median wall time of one batch-64 training step (forward, loss, backward, AdamW).
     pub train_step_ms_median: f64,
+    /// Threads the training step ran on (see [`TrainOptions::threads`]).
+    pub train_threads: usize,
     pub gflops_forward: f64,
     /// Counting a training step as 3 forwards' worth of matmul FLOPs.
     pub gflops_train: f64,
 }
 
 /// Times `reps` batch-1 forwards and max(reps / 5, 3) batch-64 training steps on random
-/// data (after one warm-up each) and reports medians.
-pub fn measure_speed(cfg: &ModelConfig, reps: usize) -> anyhow::Result<SpeedReport> {
+/// data (after one warm-up each; training as `unblock train` runs it, on `threads` threads,
+/// 0 = every core) and reports medians.
+pub fn measure_speed(cfg: &ModelConfig, reps: usize, threads: usize) -> anyhow::Result<SpeedReport> {
     let reps = reps.max(1);
     tune_allocator();
     let (model, varmap) = Denoiser::fresh(cfg, 0)?;
@@ -784,9 +890,8 @@ pub fn measure_speed(cfg: &ModelConfig, reps: usize) -> anyhow::Result<SpeedRepo
     for i in 0..=train_reps {
         let t0 = Instant::now();
         let p = prepare(&batch, f, d, &sched, 0.15, &mut rng)?;
-        let loss = loss_of(&model, &p, 1.0, 0.0)?;
-        let grads = loss.backward()?;
-        opt.step(&grads, 1e-4, 0.01, 1.0)?;
+        let (_, grads) = loss_and_gradients(&model, &opt, &p, 1.0, 1.0, training_threads(threads))?;
+        opt.step_with(&grads, 1e-4, 0.01, 1.0)?;
         if i > 0 {
             steps.push(t0.elapsed().as_secs_f64() * 1e3);
         }
@@ -799,7 +904,42 @@ pub fn measure_speed(cfg: &ModelConfig, reps: usize) -> anyhow::Result<SpeedRepo
         flops_per_forward: flops,
         forward_ms_median: forward_ms,
         train_step_ms_median: step_ms,
+        train_threads: training_threads(threads),
         gflops_forward: flops as f64 / (forward_ms * 1e-3) / 1e9,
         gflops_train: 3.0 * model.flops_per_forward(b) as f64 / (step_ms * 1e-3) / 1e9,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The shards' losses and gradients add up to the whole batch's (the padded window lands in
+    /// the last shard, so the batch-wide loss scale matters).
+    #[test]
+    fn sharded_gradients_equal_the_whole_batch() -> anyhow::Result<()> {
+        let (b, f, d) = (5, 12, 6);
+        let cfg = ModelConfig::tiny(d, f);
+        let (model, varmap) = Denoiser::fresh(&cfg, 3)?;
+        let opt = AdamW::new(&varmap)?;
+        let mut rng = ChaCha8Rng::seed_from_u64(4);
+        let mut mask = vec![1.0; b * f];
+        mask[b * f - 3..].iter_mut().for_each(|m| *m = 0.0);
+        let batch = Batch {
+            batch: b,
+            x0: crate::model::diffusion::randn_vec(&mut rng, b * f * d),
+            cond: crate::model::diffusion::randn_vec(&mut rng, b * f * d),
+            mask,
+        };
+        let p = prepare(&batch, f, d, &Schedule::cosine(1000), 0.3, &mut rng)?;
+        let (whole, whole_grads) = loss_and_gradients(&model, &opt, &p, 1.0, 1.0, 1)?;
+        let (split, split_grads) = loss_and_gradients(&model, &opt, &p, 1.0, 1.0, 3)?;
+        assert!((whole - split).abs() < 1e-5 * whole, "loss {whole} whole, {split} in shards");
+        for (g1, g3) in whole_grads.iter().zip(&split_grads) {
+            let scale = g1.abs()?.max_all()?.to_scalar::<f32>()?.max(1e-3);
+            let diff = (g1 - g3)?.abs()?.max_all()?.to_scalar::<f32>()?;
+            assert!(diff < 1e-4 * scale, "a gradient differs by {diff} (scale {scale})");
+        }
+        Ok(())
+    }
 }

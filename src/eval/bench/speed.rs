@@ -110,21 +110,32 @@ pub fn speed_bench(prior: &Prior, shot_path: &Path, reps: usize) -> Result<Speed
     })
 }
 
-/// Measured throughput of one large f32 matmul (n x n by n x n) on the CPU, GFLOP/s (median of `reps`).
-pub fn matmul_gflops(n: usize, reps: usize) -> Result<f64> {
+/// Measured throughput of large f32 matmuls (n x n by n x n) on the CPU, GFLOP/s (median of
+/// `reps`): `threads` threads each multiplying their own pair at once, the way data-parallel
+/// training uses the cores (1: one core's peak).
+pub fn matmul_gflops(n: usize, reps: usize, threads: usize) -> Result<f64> {
     use candle_core::{Device, Tensor};
-    let a = Tensor::randn(0f32, 1.0, (n, n), &Device::Cpu)?;
-    let b = Tensor::randn(0f32, 1.0, (n, n), &Device::Cpu)?;
-    let _ = a.matmul(&b)?;
+    let threads = threads.max(1);
+    let pairs: Vec<(Tensor, Tensor)> = (0..threads)
+        .map(|_| Ok((Tensor::randn(0f32, 1.0, (n, n), &Device::Cpu)?, Tensor::randn(0f32, 1.0, (n, n), &Device::Cpu)?)))
+        .collect::<Result<_>>()?;
+    let run_all = || {
+        std::thread::scope(|scope| {
+            for (a, b) in &pairs {
+                scope.spawn(move || a.matmul(b).expect("matmul"));
+            }
+        })
+    };
+    run_all();
     let mut times: Vec<f64> = (0..reps.max(1))
         .map(|_| {
             let t = std::time::Instant::now();
-            let _ = a.matmul(&b).expect("matmul");
+            run_all();
             t.elapsed().as_secs_f64()
         })
         .collect();
     times.sort_by(|x, y| x.total_cmp(y));
-    Ok(2.0 * (n as f64).powi(3) / times[times.len() / 2] / 1e9)
+    Ok(threads as f64 * 2.0 * (n as f64).powi(3) / times[times.len() / 2] / 1e9)
 }
 
 /// The speed page and what the user should know about the clip it used.
@@ -139,8 +150,10 @@ pub struct SpeedMarkdown {
 pub fn speed_markdown(model_dir: &Path, cache: &Path, data: Option<&Path>) -> Result<SpeedMarkdown> {
     let prior = Prior::load(model_dir)?;
     let cfg = prior.model.config().clone();
-    let single = crate::train::measure_speed(&cfg, 50)?;
-    let peak1 = matmul_gflops(512, 9)?;
+    let single = crate::train::measure_speed(&cfg, 50, 0)?;
+    let threads = single.train_threads;
+    let peak1 = matmul_gflops(512, 9, 1)?;
+    let peak_all = matmul_gflops(512, 9, threads)?;
     let clips = real_clips(data, cache, 1, 0)?;
     let case = make_cases(&clips.windows(), 0).remove(0);
     let dir = std::env::temp_dir().join(format!("unblock-speed-{}", std::process::id()));
@@ -155,14 +168,15 @@ pub fn speed_markdown(model_dir: &Path, cache: &Path, data: Option<&Path>) -> Re
         single.flops_per_forward as f64 / 1e6
     ));
     md.push_str(&format!(
-        "| batch-1 forward (median) | {:.2} ms = {:.1} GFLOP/s |\n| batch-64 training step (median) | {:.0} ms = {:.1} GFLOP/s |\n",
+        "| batch-1 forward (median, 1 thread) | {:.2} ms = {:.1} GFLOP/s |\n| batch-64 training step (median, {threads} threads) | {:.0} ms = {:.1} GFLOP/s |\n",
         single.forward_ms_median, single.gflops_forward, single.train_step_ms_median, single.gflops_train
     ));
-    md.push_str(&format!("| 512x512x512 f32 matmul, this machine | {peak1:.1} GFLOP/s |\n"));
+    md.push_str(&format!("| 512x512x512 f32 matmul, 1 thread | {peak1:.1} GFLOP/s |\n"));
+    md.push_str(&format!("| the same on {threads} threads at once (one matmul each) | {peak_all:.1} GFLOP/s |\n"));
     md.push_str(&format!(
-        "| forward / matmul peak | {:.0}% |\n| training step / matmul peak | {:.0}% |\n\n",
+        "| forward / 1-thread matmul peak | {:.0}% |\n| training step / {threads}-thread matmul peak | {:.0}% |\n\n",
         100.0 * single.gflops_forward / peak1,
-        100.0 * single.gflops_train / peak1
+        100.0 * single.gflops_train / peak_all
     ));
     md.push_str(&format!(
         "(threads: RAYON_NUM_THREADS={})\n\n## Detailing a 3 s blocking\n\n",
