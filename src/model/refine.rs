@@ -381,14 +381,7 @@ pub fn sample_window(
         SamplerKind::Ddpm => diffusion::ddpm_sample(sched, x_start, sched.timesteps() - 1, rng, &mut denoise)?,
     };
     // Smoothed before the exact constraints, so imposed keys and carried frames stay exact.
-    let out = match sampler.root_path_hz {
-        Some(hz) => low_pass_columns(&out, problem.valid, &[0, 2], hz)?,
-        None => out,
-    };
-    let out = match sampler.rotation_hz {
-        Some(hz) => low_pass_columns(&out, problem.valid, &(ROOT_DIMS..FEATURE_DIM).collect::<Vec<_>>(), hz)?,
-        None => out,
-    };
+    let out = low_pass(&out, problem.valid, sampler)?;
     let out = if sampler.foot_lock { lock_feet(norm, &out, problem.valid)? } else { out };
     let out = constrain(out)?;
     let mut rows = raw(norm, &out)?;
@@ -399,13 +392,23 @@ pub fn sample_window(
     Ok(SampledWindow { features: rows, refined_keys: refined })
 }
 
-/// Feature `columns` of the first `valid` frames of `x` [1, frames, dim] low-passed at `hz` (the
-/// root's x, z path; the rotations). On normalised features: normalisation is affine per
-/// feature, so this is the same filter as on raw values; rows are re-orthonormalised later.
-fn low_pass_columns(x: &Tensor, valid: usize, columns: &[usize], hz: f64) -> Result<Tensor> {
+/// The sampler's low-passes on the first `valid` frames of `x` [1, frames, dim]: the root's
+/// x, z path at `root_path_hz`, every rotation at `rotation_hz`. On normalised features:
+/// normalisation is affine per feature, so this is the same filter as on raw values; rows are
+/// re-orthonormalised later.
+fn low_pass(x: &Tensor, valid: usize, sampler: &SamplerConfig) -> Result<Tensor> {
+    if sampler.root_path_hz.is_none() && sampler.rotation_hz.is_none() {
+        return Ok(x.clone());
+    }
     let (_, frames, dim) = x.dims3()?;
     let mut rows = x.flatten_all()?.to_vec1::<f32>()?;
-    filter::low_pass(&mut rows[..valid * dim], dim, columns, hz, MODEL_FPS);
+    if let Some(hz) = sampler.root_path_hz {
+        filter::low_pass(&mut rows[..valid * dim], dim, &[0, 2], hz, MODEL_FPS);
+    }
+    if let Some(hz) = sampler.rotation_hz {
+        let rotations: Vec<usize> = (ROOT_DIMS..dim).collect();
+        filter::low_pass(&mut rows[..valid * dim], dim, &rotations, hz, MODEL_FPS);
+    }
     Ok(Tensor::from_vec(rows, (1, frames, dim), x.device())?)
 }
 

@@ -260,20 +260,15 @@ impl AdamW {
         name.ends_with(".weight")
     }
 
-    /// Applies one update; returns the global gradient norm before clipping.
-    pub fn step(&mut self, grads: &candle_core::backprop::GradStore, lr: f64, weight_decay: f64, grad_clip: f64) -> anyhow::Result<f64> {
-        let gs = self.gradients(grads)?;
-        self.step_with(&gs, lr, weight_decay, grad_clip)
-    }
-
     /// Every parameter's gradient, in the optimizer's order. A parameter without one is an
     /// error: it would silently never train.
     pub fn gradients(&self, grads: &candle_core::backprop::GradStore) -> anyhow::Result<Vec<Tensor>> {
         self.params.iter().map(|(name, p)| grads.get(p.as_tensor()).cloned().with_context(|| format!("no gradient for {name}"))).collect()
     }
 
-    /// As [`AdamW::step`] with the gradients given in the order of [`AdamW::gradients`].
-    pub fn step_with(&mut self, gs: &[Tensor], lr: f64, weight_decay: f64, grad_clip: f64) -> anyhow::Result<f64> {
+    /// Applies one update with the gradients in the order of [`AdamW::gradients`]; returns the
+    /// global gradient norm before clipping.
+    pub fn step(&mut self, gs: &[Tensor], lr: f64, weight_decay: f64, grad_clip: f64) -> anyhow::Result<f64> {
         if gs.len() != self.params.len() {
             bail!("{} gradients for {} parameters", gs.len(), self.params.len());
         }
@@ -697,7 +692,7 @@ pub fn train_with_progress(
         if !loss_v.is_finite() {
             bail!("loss became {loss_v} at step {s}");
         }
-        opt.step_with(&grads, lr, opts.weight_decay, opts.grad_clip)?;
+        opt.step(&grads, lr, opts.weight_decay, opts.grad_clip)?;
         if let Some(ema) = &mut ema {
             ema.update(s)?;
         }
@@ -885,13 +880,14 @@ pub fn measure_speed(cfg: &ModelConfig, reps: usize, threads: usize) -> anyhow::
         mask: vec![1.0; b * f],
     };
     let mut opt = AdamW::new(&varmap)?;
+    let threads = training_threads(threads);
     let train_reps = (reps / 5).max(3);
     let mut steps = Vec::with_capacity(train_reps);
     for i in 0..=train_reps {
         let t0 = Instant::now();
         let p = prepare(&batch, f, d, &sched, 0.15, &mut rng)?;
-        let (_, grads) = loss_and_gradients(&model, &opt, &p, 1.0, 1.0, training_threads(threads))?;
-        opt.step_with(&grads, 1e-4, 0.01, 1.0)?;
+        let (_, grads) = loss_and_gradients(&model, &opt, &p, 1.0, 1.0, threads)?;
+        opt.step(&grads, 1e-4, 0.01, 1.0)?;
         if i > 0 {
             steps.push(t0.elapsed().as_secs_f64() * 1e3);
         }
@@ -904,7 +900,7 @@ pub fn measure_speed(cfg: &ModelConfig, reps: usize, threads: usize) -> anyhow::
         flops_per_forward: flops,
         forward_ms_median: forward_ms,
         train_step_ms_median: step_ms,
-        train_threads: training_threads(threads),
+        train_threads: threads,
         gflops_forward: flops as f64 / (forward_ms * 1e-3) / 1e9,
         gflops_train: 3.0 * model.flops_per_forward(b) as f64 / (step_ms * 1e-3) / 1e9,
     })
