@@ -1,6 +1,6 @@
 //! Foot contact cleanup: planted feet stay put, the rest of the body is left alone.
 
-use unblock::motion::contact::lock_feet;
+use unblock::motion::contact::{lock_feet, plants, MERGE_GAP_S};
 use unblock::motion::kinematics::{axis_rotation, mat_mul, rotation_angle_deg, transpose, IDENTITY};
 use unblock::motion::retarget::CanonicalMotion;
 use unblock::motion::skeleton::{index_of, NUM_JOINTS};
@@ -104,4 +104,39 @@ fn a_straight_leg_through_the_floor_bends_its_knee_forward_and_the_hips_stay() {
         );
         assert!(knee[2] > hip[2] && ankle[2] < knee[2], "{side}: hip {hip:?} knee {knee:?} ankle {ankle:?}");
     }
+}
+
+#[test]
+fn contacts_a_short_gap_apart_are_one_plant() {
+    let c = |s: &str| s.chars().map(|ch| ch == '#').collect::<Vec<bool>>();
+    assert_eq!(plants(&c("..###..##....#"), 2), vec![2..9, 13..14]);
+    assert_eq!(plants(&c("..###..##....#"), 1), vec![2..5, 7..9, 13..14]);
+    assert_eq!(plants(&c("#...#"), 3), vec![0..5]);
+    assert!(plants(&c("...."), 3).is_empty());
+}
+
+/// The gliding crouch with the right foot lifted over `lifted` frames.
+fn flicker(lifted: std::ops::Range<usize>) -> CanonicalMotion {
+    let mut m = gliding_crouch(10.0, false);
+    let lift = gliding_crouch(10.0, true);
+    for f in lifted {
+        m.rot[f] = lift.rot[f];
+    }
+    m
+}
+
+#[test]
+fn a_foot_that_flickers_off_the_floor_stays_on_one_spot_and_a_step_does_not() {
+    // Two frames up in the middle of a plant (0.1 s): one plant, one anchor, no jump.
+    let mut after = flicker(9..11);
+    lock_feet(&mut after);
+    let z: Vec<f64> = (0..20).map(|f| ankle(&after, f, "r")[2]).collect();
+    let spread = z.iter().cloned().fold(f64::MIN, f64::max) - z.iter().cloned().fold(f64::MAX, f64::min);
+    assert!(spread < 0.5, "right ankle moves {spread:.2} cm through a {} s flicker: {z:?}", 2.0 / FPS);
+    // Up for longer than MERGE_GAP_S: two plants, each where its own part of the glide was.
+    let gap = (MERGE_GAP_S * FPS) as usize + 2;
+    let mut after = flicker(5..5 + gap);
+    lock_feet(&mut after);
+    let moved = ankle(&after, 19, "r")[2] - ankle(&after, 0, "r")[2];
+    assert!(moved > 3.0, "the two plants share an anchor: the ankle moved {moved:.2} cm");
 }

@@ -337,6 +337,12 @@ fn detail_checked(prior: &Prior, shot: &Shot, opts: &DetailOptions, progress: &m
         go_on
     };
     let mut done = 0usize; // model frames already produced
+    // A long shot's feet are pinned once, over the whole shot: pinned per window, a plant across
+    // a seam had one anchor in each window and the cross-fade slid the foot between them
+    // (samples/walk: FootSkate 0.136 → 0.106, Jitter 157 → 162, seam jitter ratio 0.92 → 0.90).
+    // Not for inbetween, whose keys are imposed exactly after each window's lock.
+    let lock_whole_shot = opts.sampler.foot_lock && starts.len() > 1 && !matches!(opts.method, MethodParams::Inbetween);
+    let window_sampler = refine::SamplerConfig { foot_lock: opts.sampler.foot_lock && !lock_whole_shot, ..opts.sampler };
     for &s in &starts {
         let valid = window.min(n - s);
         let (dx, dz) = if s == 0 { (0.0, 0.0) } else { (out[s * FEATURE_DIM], out[s * FEATURE_DIM + 2]) };
@@ -360,7 +366,7 @@ fn detail_checked(prior: &Prior, shot: &Shot, opts: &DetailOptions, progress: &m
             })
             .collect();
         let problem = WindowProblem { valid, keys: model_keys, carried };
-        let sampled = refine::sample_window(prior, &problem, opts.method, &opts.sampler, &mut rng, &mut on_step)?;
+        let sampled = refine::sample_window(prior, &problem, opts.method, &window_sampler, &mut rng, &mut on_step)?;
         let mut rows = sampled.features;
         refine::shift_root(&mut rows, dx, dz);
         // Cross-fade the overlap from the previous window's frames to the new ones.
@@ -381,6 +387,9 @@ fn detail_checked(prior: &Prior, shot: &Shot, opts: &DetailOptions, progress: &m
     let sampling_s = sampling.elapsed().as_secs_f64();
 
     let mut model_rate = features::from_features(&out, MODEL_FPS, origin);
+    if lock_whole_shot {
+        contact::lock_feet(&mut model_rate);
+    }
     for r in &mut model_rate.root {
         r[1] += floor_cm;
     }

@@ -257,11 +257,7 @@ mod tests {
         let (x, bias, table, per_window) = (var(1, &[3, 5, 4]), var(2, &[4]), var(3, &[5, 4]), var(4, &[3, 4]));
         check(&[x.clone(), bias], |t| add_bias(&t[0], &t[1]).unwrap(), |t| t[0].broadcast_add(&t[1]).unwrap());
         check(&[x.clone(), table], |t| add_bias(&t[0], &t[1]).unwrap(), |t| t[0].broadcast_add(&t[1]).unwrap());
-        check(
-            &[x, per_window],
-            |t| add_per_block(&t[0], &t[1]).unwrap(),
-            |t| t[0].broadcast_add(&t[1].unsqueeze(1).unwrap()).unwrap(),
-        );
+        check(&[x, per_window], |t| add_per_block(&t[0], &t[1]).unwrap(), |t| t[0].broadcast_add(&t[1].unsqueeze(1).unwrap()).unwrap());
     }
 
     #[test]

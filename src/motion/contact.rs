@@ -5,7 +5,10 @@
 //! [`MIN_CONTACT_S`] of such frames, slower than [`LOCK_SPEED_MS`] (a swinging foot skimming the
 //! floor is not a contact), is pinned: the ankle's horizontal position is held at the run's mean,
 //! by two-bone IK on thigh and shin that keeps the foot's world rotation, eased in and out over
-//! [`EASE_S`]. Heights are left alone here; [`lift_feet_to_floor`] is the ground fix's leg IK.
+//! [`EASE_S`]. Runs less than [`MERGE_GAP_S`] apart are one plant. Heights are left alone here;
+//! [`lift_feet_to_floor`] is the ground fix's leg IK.
+
+use std::ops::Range;
 
 use crate::motion::kinematics::{add, cross, dot, mat_mul, mat_vec, norm, normalize, rotation_between, scale, sub, transpose, Mat3, Vec3};
 use crate::motion::metrics;
@@ -21,6 +24,14 @@ pub const MIN_CONTACT_S: f64 = 0.1;
 pub const LOCK_SPEED_MS: f64 = 2.5;
 /// Time over which a pin is eased in before a contact and out after it, seconds.
 pub const EASE_S: f64 = 0.2;
+/// Contacts of one foot less than this apart are one plant, pinned to one anchor. The sampler's
+/// planted feet flicker over the contact thresholds (a frame or two a little high, or sliding
+/// faster than [`LOCK_SPEED_MS`]); pinned piece by piece, each piece to its own mean, the ankle
+/// jumped from anchor to anchor and the legs' IK with it (shins and feet at 3× real's jerk).
+/// On 30 held-out bench clips (README, Results) joining gaps up to 0.15 s took FootSkate
+/// 0.193 → 0.145 and Jitter 219 → 197; 0.3 s scored better still (0.110, 188) but glued feet
+/// through real steps: in samples/walk both legs trailed behind the hips for a few frames.
+pub const MERGE_GAP_S: f64 = 0.15;
 
 /// Pins both feet through their contacts; returns how many foot-frames were moved.
 pub fn lock_feet(m: &mut CanonicalMotion) -> usize {
@@ -34,6 +45,7 @@ pub fn lock_feet(m: &mut CanonicalMotion) -> usize {
     }
     let min_run = (MIN_CONTACT_S * m.fps).ceil().max(2.0) as usize;
     let ease = (EASE_S * m.fps).round() as usize;
+    let merge_gap = (MERGE_GAP_S * m.fps).round() as usize;
     let mut moved = 0;
     for (side, foot) in ["l", "r"].iter().enumerate() {
         let joints = [format!("{foot}Thigh"), format!("{foot}Shin"), format!("{foot}Foot")].map(|n| index_of(&n).unwrap());
@@ -46,24 +58,11 @@ pub fn lock_feet(m: &mut CanonicalMotion) -> usize {
         };
         let contact: Vec<bool> =
             (0..n).map(|f| metrics::lowest(&pts[f]).0 - floor < metrics::CONTACT_HEIGHT_M && speed(f) < LOCK_SPEED_MS).collect();
-        // Each frame's pin: (weight, anchor) of the strongest run reaching it.
+        // Each frame's pin: (weight, anchor) of the strongest plant reaching it.
         // The metric's points are metres; the ankle is their first (no second pass of FK).
         let ankles: Vec<Vec3> = pts.iter().map(|p| scale(p[0], 100.0)).collect();
         let mut pin: Vec<(f64, Vec3)> = vec![(0.0, [0.0; 3]); n];
-        let mut f = 0;
-        while f < n {
-            if !contact[f] {
-                f += 1;
-                continue;
-            }
-            let start = f;
-            while f < n && contact[f] {
-                f += 1;
-            }
-            let end = f; // exclusive
-            if end - start < min_run {
-                continue;
-            }
+        for Range { start, end } in plants(&contact, merge_gap).into_iter().filter(|r| r.len() >= min_run) {
             let anchor = scale(ankles[start..end].iter().fold([0.0; 3], |s, a| add(s, *a)), 1.0 / (end - start) as f64);
             let lo = start.saturating_sub(ease);
             let hi = (end + ease).min(n);
@@ -86,6 +85,28 @@ pub fn lock_feet(m: &mut CanonicalMotion) -> usize {
         }
     }
     moved
+}
+
+/// The runs of contact frames, as frame ranges, with runs at most `max_gap` frames apart joined
+/// into one (the frames between them included).
+pub fn plants(contact: &[bool], max_gap: usize) -> Vec<Range<usize>> {
+    let mut runs: Vec<Range<usize>> = Vec::new();
+    let mut f = 0;
+    while f < contact.len() {
+        if !contact[f] {
+            f += 1;
+            continue;
+        }
+        let start = f;
+        while f < contact.len() && contact[f] {
+            f += 1;
+        }
+        match runs.last_mut() {
+            Some(last) if start - last.end <= max_gap => last.end = f,
+            _ => runs.push(start..f),
+        }
+    }
+    runs
 }
 
 /// Brings feet that go below `floor_cm` at frame `f` back onto it by bending their legs (IK,

@@ -138,23 +138,29 @@ fn joint_positions_m(m: &CanonicalMotion) -> Vec<[Vec3; NUM_JOINTS]> {
     (0..m.len()).map(|f| m.world(f).1.map(to_m)).collect()
 }
 
-/// Jitter, m/s³: mean over the 19 joints and frames f = 0..N-4 of
-/// `|| p(f+3) - 3 p(f+2) + 3 p(f+1) - p(f) || · fps³` (the third finite difference of world
-/// joint positions, i.e. jerk). 0 for clips under 4 frames.
-pub fn jitter(m: &CanonicalMotion) -> f64 {
+/// Jerk of every joint, m/s³, per axis: `(p(f+3) - 3 p(f+2) + 3 p(f+1) - p(f)) · fps³` (the third
+/// finite difference of world joint positions) for frames f = 0..N-4; empty under 4 frames.
+pub fn joint_jerk(m: &CanonicalMotion) -> Vec<[Vec3; NUM_JOINTS]> {
     let p = joint_positions_m(m);
-    if p.len() < 4 {
+    let scale = m.fps.powi(3);
+    (0..p.len().saturating_sub(3))
+        .map(|f| {
+            std::array::from_fn(|j| {
+                std::array::from_fn(|a| (p[f + 3][j][a] - 3.0 * p[f + 2][j][a] + 3.0 * p[f + 1][j][a] - p[f][j][a]) * scale)
+            })
+        })
+        .collect()
+}
+
+/// Jitter, m/s³: mean over the 19 joints and frames of the length of [`joint_jerk`]. 0 for clips
+/// under 4 frames.
+pub fn jitter(m: &CanonicalMotion) -> f64 {
+    let jerk = joint_jerk(m);
+    if jerk.is_empty() {
         return 0.0;
     }
-    let mut sum = 0.0;
-    for f in 0..p.len() - 3 {
-        for j in 0..NUM_JOINTS {
-            let d: f64 =
-                (0..3).map(|a| (p[f + 3][j][a] - 3.0 * p[f + 2][j][a] + 3.0 * p[f + 1][j][a] - p[f][j][a]).powi(2)).sum::<f64>().sqrt();
-            sum += d;
-        }
-    }
-    sum * m.fps.powi(3) / ((p.len() - 3) * NUM_JOINTS) as f64
+    let sum: f64 = jerk.iter().flat_map(|frame| frame.iter().map(|v| crate::motion::kinematics::norm(*v))).sum();
+    sum / (jerk.len() * NUM_JOINTS) as f64
 }
 
 /// Mean joint speed, m/s: mean over the 19 joints and frame pairs of `|| p(f+1) - p(f) || · fps`.
