@@ -34,10 +34,12 @@ pub struct DetailRequest {
     /// export below [`KEY_EXPORT_FPS`]).
     #[serde(default)]
     pub fps: Option<f64>,
-    /// Cut-off (Hz) of the root path's low-pass; 0 turns it off (default [`ROOT_PATH_HZ`]).
+    /// Cut-off (Hz) of the root path's low-pass; 0 turns it off
+    /// (default [`crate::model::refine::ROOT_PATH_HZ`]).
     #[serde(default)]
     pub root_path_hz: Option<f64>,
-    /// Cut-off (Hz) of the joint rotations' low-pass; 0 turns it off (default [`ROTATION_HZ`]).
+    /// Cut-off (Hz) of the joint rotations' low-pass; 0 turns it off
+    /// (default [`crate::model::refine::ROTATION_HZ`]).
     #[serde(default)]
     pub rotation_hz: Option<f64>,
     /// Leave feet sliding where the model put them (no contact pinning).
