@@ -1,19 +1,23 @@
 //! Where the sampler's jitter sits: jerk by distance to the nearest key, by frequency band and by
-//! joint, for the real clips and for refine c = 0.85 with every cleanup stage, without the foot
-//! lock, and as sampled (no cleanup). A diagnostic for choosing cleanup and training changes
-//! (README, Results); Table 1 (`unblock bench`) stays the measure of record.
-//! Run: `cargo run --release --example jitter_probe -- [CLIPS, default 30] [MODEL_DIR]`.
+//! joint, and each joint's speed in the hip's frame (what every smoothing costs), for the real
+//! clips and for refine at `unblock detail`'s default tolerances with every cleanup stage, without the foot lock, and as sampled
+//! (no cleanup); then what each of the sampler's low-passes does to the real clips themselves
+//! (how far it moves them, how much of their jerk it takes: a filter that moves real motion is
+//! removing detail, not error). A diagnostic for choosing cleanup and training changes (README,
+//! Results); Table 1 (`unblock bench`) stays the measure of record.
+//! Run: `cargo run --release --example jitter_probe -- [CLIPS, default 30] [dance/martial |
+//! locomotion | other] [MODEL_DIR]`.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
-use unblock::eval::bench::{make_cases, real_clips};
+use unblock::eval::bench::{defaults_label, make_cases, real_clips, ClipGroup, KeyTolerance};
 use unblock::model::refine::{self, MethodParams, SamplerConfig};
 use unblock::model::Prior;
 use unblock::motion::features::{self, MODEL_FPS};
-use unblock::motion::kinematics::norm;
-use unblock::motion::metrics::joint_jerk;
+use unblock::motion::kinematics::{mat_mul, norm, sub, transpose};
+use unblock::motion::metrics::{hip_frame_positions, jitter, joint_jerk};
 use unblock::motion::skeleton::{CANONICAL, NUM_JOINTS};
 
 /// Distance bins to the nearest authored key: 0, 1, 2, 3, 4 and 5+ frames.
@@ -27,13 +31,22 @@ struct Tally {
     frames_at: [f64; DISTANCE_BINS],
     band_power: [f64; BANDS],
     by_joint: [f64; NUM_JOINTS],
+    /// Summed per-clip mean speed of each non-hip joint in the hip's frame (m/s).
+    speed_by_joint: [f64; NUM_JOINTS],
     frames: f64,
     clips: f64,
 }
 
 impl Tally {
     fn add(&mut self, rows: &[f32], keys: &[usize]) {
-        let jerk = joint_jerk(&features::from_features(rows, MODEL_FPS, [0.0, 0.0]));
+        let motion = features::from_features(rows, MODEL_FPS, [0.0, 0.0]);
+        let local = hip_frame_positions(&motion);
+        for w in local.windows(2) {
+            for (j, (a, b)) in w[0].iter().zip(&w[1]).enumerate() {
+                self.speed_by_joint[j + 1] += norm(sub(*b, *a)) * MODEL_FPS / (local.len() - 1) as f64;
+            }
+        }
+        let jerk = joint_jerk(&motion);
         for (f, joints) in jerk.iter().enumerate() {
             // Jerk at f spans frames f..f+3: its distance is that of the nearer middle frame.
             let distance =
@@ -68,17 +81,28 @@ impl Tally {
 }
 
 fn main() -> anyhow::Result<()> {
-    let mut args = std::env::args().skip(1);
-    let clips: usize = args.next().map(|s| s.parse()).transpose()?.unwrap_or(30);
-    let prior = Prior::load_or_default(args.next().as_deref().map(Path::new))?;
-    let set = real_clips(None, Path::new(".cache"), clips, 0)?;
-    let cases = make_cases(&set.windows(), 0);
+    let (mut clips, mut group, mut model) = (30usize, None, None);
+    for arg in std::env::args().skip(1) {
+        if let Ok(n) = arg.parse() {
+            clips = n;
+        } else if let Some(g) = ClipGroup::ALL.into_iter().find(|g| g.name() == arg) {
+            group = Some(g);
+        } else {
+            model = Some(PathBuf::from(arg));
+        }
+    }
+    let prior = Prior::load_or_default(model.as_deref())?;
+    // A group's clips: its share of a larger pick, so every group can fill `clips`.
+    let pool = real_clips(None, Path::new(".cache"), if group.is_some() { 10 * clips } else { clips }, 0)?;
+    let windows: Vec<Vec<f32>> =
+        pool.clips.iter().filter(|c| group.is_none_or(|g| c.group() == g)).take(clips).map(|c| c.window.clone()).collect();
+    let cases = make_cases(&windows, 0);
     let full = SamplerConfig::fast();
     let rows: Vec<(&str, Option<SamplerConfig>)> = vec![
         ("real", None),
         ("default", Some(full)),
         ("no lock", Some(SamplerConfig { foot_lock: false, ..full })),
-        ("sampled", Some(SamplerConfig { root_path_hz: None, rotation_hz: None, foot_lock: false, ..full })),
+        ("sampled", Some(SamplerConfig { root_path_hz: None, rotation_hz: None, trunk_hz: None, foot_lock: false, ..full })),
     ];
     let mut tallies = Vec::new();
     for (_, sampler) in &rows {
@@ -91,7 +115,7 @@ fn main() -> anyhow::Result<()> {
                     let mut rng = ChaCha8Rng::seed_from_u64(i as u64);
                     refine::sample_window(
                         &prior,
-                        &case.problem(Some(0.85)),
+                        &case.problem(KeyTolerance::DETAIL_DEFAULTS),
                         MethodParams::Refine { running: false },
                         s,
                         &mut rng,
@@ -104,7 +128,8 @@ fn main() -> anyhow::Result<()> {
         }
         tallies.push(tally);
     }
-    println!("{} clips, refine c=0.85; jerk in m/s³, mean over joints", cases.len());
+    let of_group = group.map_or(String::new(), |g| format!(" ({})", g.name()));
+    println!("{} clips{of_group}, {}; jerk in m/s³, mean over joints", cases.len(), defaults_label());
     println!("\nby frames from the nearest key (0, 1, 2, 3, 4, 5+):");
     for ((name, _), t) in rows.iter().zip(&tallies) {
         let v: Vec<String> = (0..DISTANCE_BINS).map(|b| format!("{:.0}", t.by_distance[b] / t.frames_at[b].max(1.0))).collect();
@@ -122,5 +147,65 @@ fn main() -> anyhow::Result<()> {
         let v: Vec<String> = tallies.iter().map(|t| format!("{:>5.0}", t.by_joint[j] / t.frames)).collect();
         println!("{:>9}: {}   {:.2}", CANONICAL[j].name, v.join(" "), tallies[1].by_joint[j] / tallies[0].by_joint[j]);
     }
+
+    println!("\njoint speed in the hip's frame, m/s ({}), and default ÷ real:", rows.iter().map(|r| r.0).collect::<Vec<_>>().join(", "));
+    for j in 1..NUM_JOINTS {
+        let v: Vec<String> = tallies.iter().map(|t| format!("{:>6.3}", t.speed_by_joint[j] / t.clips)).collect();
+        println!("{:>9}: {}   {:.2}", CANONICAL[j].name, v.join(" "), tallies[1].speed_by_joint[j] / tallies[0].speed_by_joint[j]);
+    }
+
+    let off = SamplerConfig { root_path_hz: None, rotation_hz: None, trunk_hz: None, ..full };
+    let filters = [
+        ("root path", SamplerConfig { root_path_hz: full.root_path_hz, ..off }),
+        ("rotations", SamplerConfig { rotation_hz: full.rotation_hz, ..off }),
+        ("trunk", SamplerConfig { trunk_hz: full.trunk_hz, ..off }),
+        ("all three", SamplerConfig { foot_lock: false, ..full }),
+    ];
+    println!("\nthe low-passes on the real clips: rms (max) change, and the clips' Jitter before -> after");
+    println!("{:>10}  {:>14} {:>14} {:>14} {:>14}  jitter", "", "root x,z cm", "root y cm", "hips deg", "joints cm");
+    for (name, sampler) in filters {
+        let mut moved = [Moved::default(); 4];
+        let (mut before, mut after) = (0.0, 0.0);
+        for case in &cases {
+            let real = features::from_features(&case.clip, MODEL_FPS, [0.0, 0.0]);
+            let mut rows = case.clip.clone();
+            refine::low_pass_rows(&mut rows, &sampler);
+            rows.chunks_mut(features::FEATURE_DIM).for_each(refine::orthonormalize_row);
+            let filtered = features::from_features(&rows, MODEL_FPS, [0.0, 0.0]);
+            for f in 0..real.len() {
+                let (a, b) = (real.root[f], filtered.root[f]);
+                moved[0].add(((a[0] - b[0]).powi(2) + (a[2] - b[2]).powi(2)).sqrt());
+                moved[1].add((a[1] - b[1]).abs());
+                let turn = mat_mul(&transpose(&real.rot[f][0]), &filtered.rot[f][0]);
+                moved[2].add((((turn[0][0] + turn[1][1] + turn[2][2] - 1.0) / 2.0).clamp(-1.0, 1.0)).acos().to_degrees());
+                let (pa, pb) = (real.world(f).1, filtered.world(f).1);
+                (0..NUM_JOINTS).for_each(|j| moved[3].add(norm(sub(pa[j], pb[j]))));
+            }
+            before += jitter(&real) / cases.len() as f64;
+            after += jitter(&filtered) / cases.len() as f64;
+        }
+        let cells: Vec<String> = moved.iter().map(|m| format!("{:>6.2} ({:>5.2})", m.rms(), m.max)).collect();
+        println!("{name:>10}  {}  {before:.0} -> {after:.0}", cells.join(" "));
+    }
     Ok(())
+}
+
+/// Running rms and maximum of a change.
+#[derive(Clone, Copy, Default)]
+struct Moved {
+    squares: f64,
+    count: f64,
+    max: f64,
+}
+
+impl Moved {
+    fn add(&mut self, d: f64) {
+        self.squares += d * d;
+        self.count += 1.0;
+        self.max = self.max.max(d);
+    }
+
+    fn rms(&self) -> f64 {
+        (self.squares / self.count.max(1.0)).sqrt()
+    }
 }

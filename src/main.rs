@@ -8,7 +8,7 @@ use std::process::ExitCode;
 use clap::{Parser, Subcommand};
 
 #[derive(Parser)]
-#[command(name = "unblock", version, about = "Turn rough BVH blocking into detailed animation")]
+#[command(name = "unblock", version = unblock::TOOL_VERSION, about = "Turn rough BVH blocking into detailed animation")]
 struct Cli {
     #[command(subcommand)]
     command: Command,

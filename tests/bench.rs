@@ -169,7 +169,7 @@ fn write_case_round_trips_through_shot_open() {
         let case = synthetic_case(&clip(seed, 3), &mut case_rng(seed, 7));
         let path = write_case(&case, dir.path(), &format!("case{seed}"), 0.5, Some(seed)).unwrap();
         assert!(path.with_extension("toml").is_file());
-        let shot = Shot::open(&path).unwrap();
+        let mut shot = Shot::open(&path).unwrap();
         assert_eq!(shot.bvh.num_frames(), WINDOW);
         assert!((shot.bvh.fps() - MODEL_FPS).abs() < 1e-6);
         let frames: Vec<usize> = shot.blocking.keys.iter().map(|k| k.frame).collect();
@@ -185,6 +185,13 @@ fn write_case_round_trips_through_shot_open() {
                 assert!((row[d] - want.pose[d]).abs() < 2e-3, "key {} dim {d}: {} vs {}", k.frame, row[d], want.pose[d]);
             }
         }
+        // The defaults row gives every key what `unblock detail` gives it with no sidecar.
+        shot.sidecar = None;
+        let problem = case.problem(KeyTolerance::DETAIL_DEFAULTS);
+        for (k, m) in shot.blocking.keys.iter().zip(&problem.keys) {
+            assert_eq!(m.tolerance, shot.key_tolerance(k, None), "key {}", k.frame);
+            assert!(k.posed.iter().any(|p| *p) && k.posed.iter().any(|p| !*p), "key {} poses some joints, not all", k.frame);
+        }
     }
 }
 
@@ -194,6 +201,7 @@ fn methods_are_the_table_rows_and_filter() {
     assert_eq!(
         labels,
         [
+            "refine posed=0.85 unposed=0.5",
             "refine c=0.85",
             "refine c=0.5",
             "no-tolerance",
@@ -211,10 +219,11 @@ fn methods_are_the_table_rows_and_filter() {
     assert_eq!(pick(&["blend c=0.5, guidance"]).unwrap().len(), 3);
     let two = pick(&["no-tolerance", "Refine c=0.5"]).unwrap();
     assert_eq!(two.iter().map(|m| m.0.as_str()).collect::<Vec<_>>(), ["refine c=0.5", "no-tolerance"]);
-    assert_eq!(two[0].2, Some(0.5));
+    assert_eq!(two[0].2, KeyTolerance::Uniform(0.5));
     assert!(matches!(two[1].1, MethodParams::NoTolerance));
     assert!(pick(&["nonsense"]).unwrap_err().to_string().contains("refine c=0.85"));
-    assert_eq!(select_methods(table_methods(), None).unwrap().len(), 10);
+    assert_eq!(select_methods(table_methods(), None).unwrap().len(), 11);
+    assert_eq!(pick(&["refine posed=0.85 unposed=0.5"]).unwrap()[0].2, KeyTolerance::DETAIL_DEFAULTS);
 }
 
 #[test]
@@ -363,7 +372,7 @@ fn run_bench_writes_the_table() {
         assert!(full.contains(&strip(r)), "{} differs between runs", r.method);
     }
     assert_eq!(again.reference, report.reference);
-    assert_eq!(again.rows.len(), 10);
+    assert_eq!(again.rows.len(), table_methods().len());
 
     let text = ratios(&again);
     assert!(text.contains("FootSkate") && text.contains("against every baseline") && text.contains("1.5 ×"));

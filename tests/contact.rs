@@ -127,16 +127,63 @@ fn flicker(lifted: std::ops::Range<usize>) -> CanonicalMotion {
 
 #[test]
 fn a_foot_that_flickers_off_the_floor_stays_on_one_spot_and_a_step_does_not() {
-    // Two frames up in the middle of a plant (0.1 s): one plant, one anchor, no jump.
+    // Two frames up in the middle of a plant (0.1 s): one plant, one anchor, so the foot is on
+    // the same spot before and after (two anchors would be 5 cm apart; the smoothed correction
+    // sways it a little around the flicker).
     let mut after = flicker(9..11);
     lock_feet(&mut after);
-    let z: Vec<f64> = (0..20).map(|f| ankle(&after, f, "r")[2]).collect();
+    let z: Vec<f64> = (0..20).filter(|f| !(7..13).contains(f)).map(|f| ankle(&after, f, "r")[2]).collect();
     let spread = z.iter().cloned().fold(f64::MIN, f64::max) - z.iter().cloned().fold(f64::MAX, f64::min);
-    assert!(spread < 0.5, "right ankle moves {spread:.2} cm through a {} s flicker: {z:?}", 2.0 / FPS);
+    assert!(spread < 1.0, "right ankle moves {spread:.2} cm across a {} s flicker: {z:?}", 2.0 / FPS);
     // Up for longer than MERGE_GAP_S: two plants, each where its own part of the glide was.
     let gap = (MERGE_GAP_S * FPS) as usize + 2;
     let mut after = flicker(5..5 + gap);
     lock_feet(&mut after);
     let moved = ankle(&after, 19, "r")[2] - ankle(&after, 0, "r")[2];
     assert!(moved > 3.0, "the two plants share an anchor: the ankle moved {moved:.2} cm");
+}
+
+/// Two seconds of the gliding crouch (hips forward 20 cm/s) in which the right leg, planted for
+/// the first second, lifts over the next half second along a smooth (cosine) ramp.
+fn step_off() -> CanonicalMotion {
+    let frames = 40;
+    let mut rot = Vec::new();
+    let mut root = Vec::new();
+    for f in 0..frames {
+        let mut r = [IDENTITY; NUM_JOINTS];
+        let lift = ((f as f64 - 20.0) / 10.0).clamp(0.0, 1.0);
+        let s = 0.5 - 0.5 * (std::f64::consts::PI * lift).cos();
+        for side in ["l", "r"] {
+            let s = if side == "r" { s } else { 0.0 };
+            r[index_of(&format!("{side}Thigh")).unwrap()] = axis_rotation(0, -20.0 - 40.0 * s);
+            r[index_of(&format!("{side}Shin")).unwrap()] = axis_rotation(0, 40.0 + 40.0 * s);
+            r[index_of(&format!("{side}Foot")).unwrap()] = axis_rotation(0, -20.0);
+        }
+        rot.push(r);
+        root.push([0.0, 80.0, 20.0 * f as f64 / FPS]);
+    }
+    CanonicalMotion { fps: FPS, rot, root }
+}
+
+/// Largest third difference of the `side` ankle's world position over the clip, cm per frame³.
+fn peak_ankle_jerk(m: &CanonicalMotion, side: &str) -> f64 {
+    let p: Vec<[f64; 3]> = (0..m.len()).map(|f| ankle(m, f, side)).collect();
+    p.windows(4)
+        .map(|w| (0..3).map(|a| (w[3][a] - 3.0 * w[2][a] + 3.0 * w[1][a] - w[0][a]).powi(2)).sum::<f64>().sqrt())
+        .fold(0.0, f64::max)
+}
+
+#[test]
+fn a_foot_leaving_its_plant_eases_out_without_a_jerk() {
+    let before = step_off();
+    let mut after = before.clone();
+    lock_feet(&mut after);
+    // Pinned through the plant...
+    let z: Vec<f64> = (0..16).map(|f| ankle(&after, f, "r")[2]).collect();
+    let spread = z.iter().cloned().fold(f64::MIN, f64::max) - z.iter().cloned().fold(f64::MAX, f64::min);
+    assert!(spread < 0.5, "right ankle moves {spread:.2} cm while planted: {z:?}");
+    // ...and let go without a jolt: going from still to the glide's speed takes some jerk, but
+    // not the kink of a linear ease (12× the sampled foot's peak; smoothed, 7×).
+    let (sampled, locked) = (peak_ankle_jerk(&before, "r"), peak_ankle_jerk(&after, "r"));
+    assert!(locked < 9.0 * sampled, "peak ankle jerk {locked:.2} against the sampled foot's {sampled:.2} cm/frame³");
 }

@@ -1,5 +1,8 @@
-//! The zero-phase low-pass the sampler runs on the root's horizontal path.
+//! The zero-phase low-pass the sampler runs on the root's path, its height, the hips' and every
+//! joint's rotation, and which feature columns each of the sampler's low-passes touches.
 
+use unblock::model::refine::{low_pass_rows, SamplerConfig};
+use unblock::motion::features::{rot_offset, FEATURE_DIM};
 use unblock::motion::filter::low_pass;
 
 const FPS: f64 = 20.0;
@@ -40,16 +43,20 @@ fn slow_motion_keeps_its_amplitude_and_phase() {
     }
 }
 
-#[test]
-fn white_noise_loses_most_of_its_jerk_and_other_columns_are_untouched() {
-    // A fixed pseudo-random sequence (xorshift), centred.
+/// A fixed pseudo-random sequence (xorshift), centred on 0, in [-0.5, 0.5).
+fn noise_source() -> impl FnMut() -> f64 {
     let mut state = 0x9E37_79B9_7F4A_7C15u64;
-    let mut noise = || {
+    move || {
         state ^= state << 13;
         state ^= state >> 7;
         state ^= state << 17;
         (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5
-    };
+    }
+}
+
+#[test]
+fn white_noise_loses_most_of_its_jerk_and_other_columns_are_untouched() {
+    let mut noise = noise_source();
     let values: Vec<f64> = (0..200).map(|_| noise()).collect();
     let mut r: Vec<f32> = values.iter().flat_map(|&v| [v as f32, v as f32]).collect();
     low_pass(&mut r, 2, &[0], 4.0, FPS);
@@ -68,4 +75,38 @@ fn short_windows_and_cutoffs_past_nyquist_are_left_alone() {
     let before = r.clone();
     low_pass(&mut r, 2, &[0], 10.0, FPS);
     assert_eq!(r, before);
+}
+
+#[test]
+fn each_sampler_low_pass_filters_its_own_columns() {
+    let frames = 60;
+    let mut noise = noise_source();
+    let noisy: Vec<f32> = (0..frames * FEATURE_DIM).map(|_| noise() as f32).collect();
+    let off = SamplerConfig { root_path_hz: None, rotation_hz: None, trunk_hz: None, ..SamplerConfig::fast() };
+    let hips = rot_offset(0);
+    let cases: [(SamplerConfig, Vec<usize>); 3] = [
+        (SamplerConfig { root_path_hz: Some(2.0), ..off }, vec![0, 2]),
+        (SamplerConfig { trunk_hz: Some(4.0), ..off }, std::iter::once(1).chain(hips..hips + 6).collect()),
+        (SamplerConfig { rotation_hz: Some(8.0), ..off }, (hips..FEATURE_DIM).collect()),
+    ];
+    for (sampler, filtered) in cases {
+        let mut rows = noisy.clone();
+        low_pass_rows(&mut rows, &sampler);
+        for c in 0..FEATURE_DIM {
+            let (before, after) = (feature_column(&noisy, c), feature_column(&rows, c));
+            if filtered.contains(&c) {
+                assert!(jerk_rms(&after) * 2.0 < jerk_rms(&before), "{sampler:?}: column {c} kept its noise");
+            } else {
+                assert_eq!(before, after, "{sampler:?}: column {c} was changed");
+            }
+        }
+    }
+    // Nothing on: nothing changes.
+    let mut rows = noisy.clone();
+    low_pass_rows(&mut rows, &off);
+    assert_eq!(rows, noisy);
+}
+
+fn feature_column(rows: &[f32], c: usize) -> Vec<f64> {
+    rows.chunks(FEATURE_DIM).map(|r| r[c] as f64).collect()
 }

@@ -9,7 +9,7 @@ use std::time::Duration;
 use anyhow::Result;
 use unblock::eval::bench::{self, BenchProgress, ProbeOptions, PROBE_TIMESTEPS};
 use unblock::model::method::SamplerKind;
-use unblock::model::refine::{low_pass_cutoff, SamplerConfig, ROOT_PATH_HZ, ROTATION_HZ};
+use unblock::model::refine::{low_pass_cutoff, SamplerConfig, ROOT_PATH_HZ, ROTATION_HZ, TRUNK_HZ};
 use unblock::model::Progress;
 
 use crate::cli::progress::Bar;
@@ -40,6 +40,10 @@ pub struct BenchArgs {
     /// Low-pass cut-off of the joint rotations in Hz (0: as sampled; default 8).
     #[arg(long)]
     pub rotation_hz: Option<f64>,
+    /// Low-pass cut-off of the trunk (root height, hips' rotation) in Hz (0: as the rotation
+    /// low-pass left it; default 4).
+    #[arg(long)]
+    pub trunk_hz: Option<f64>,
     /// Leave the feet where the model put them (no pinning of floor contacts).
     #[arg(long)]
     pub no_foot_lock: bool,
@@ -95,6 +99,7 @@ impl BenchArgs {
             sampler: SamplerConfig {
                 root_path_hz: low_pass_cutoff(self.root_path_hz.unwrap_or(ROOT_PATH_HZ)),
                 rotation_hz: low_pass_cutoff(self.rotation_hz.unwrap_or(ROTATION_HZ)),
+                trunk_hz: low_pass_cutoff(self.trunk_hz.unwrap_or(TRUNK_HZ)),
                 foot_lock: !self.no_foot_lock,
                 ..SamplerConfig::of_kind(self.sampler)
             },

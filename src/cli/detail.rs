@@ -65,6 +65,10 @@ pub struct DetailArgs {
     /// Low-pass cut-off of the joint rotations in Hz (0: as sampled; default 8).
     #[arg(long)]
     pub rotation_hz: Option<f64>,
+    /// Low-pass cut-off of the trunk (root height, hips' rotation) in Hz (0: as the rotation
+    /// low-pass left it; default 4).
+    #[arg(long)]
+    pub trunk_hz: Option<f64>,
     /// Output frame rate (default: the input's, or 30 for a key export below 10 fps).
     #[arg(long)]
     pub fps: Option<f64>,
@@ -89,6 +93,7 @@ impl DetailArgs {
             fps: self.fps,
             root_path_hz: self.root_path_hz,
             rotation_hz: self.rotation_hz,
+            trunk_hz: self.trunk_hz,
             no_foot_lock: self.no_foot_lock,
         }
     }

@@ -42,6 +42,10 @@ pub struct DetailRequest {
     /// (default [`crate::model::refine::ROTATION_HZ`]).
     #[serde(default)]
     pub rotation_hz: Option<f64>,
+    /// Cut-off (Hz) of the trunk's low-pass (root height, hips' rotation); 0 turns it off
+    /// (default [`crate::model::refine::TRUNK_HZ`]).
+    #[serde(default)]
+    pub trunk_hz: Option<f64>,
     /// Leave feet sliding where the model put them (no contact pinning).
     #[serde(default)]
     pub no_foot_lock: bool,
@@ -86,7 +90,7 @@ impl DetailRequest {
                 return bad("fps", format!("must be in [1, 1000] frames per second, got {fps}"));
             }
         }
-        for (setting, value) in [("root_path_hz", self.root_path_hz), ("rotation_hz", self.rotation_hz)] {
+        for (setting, value) in [("root_path_hz", self.root_path_hz), ("rotation_hz", self.rotation_hz), ("trunk_hz", self.trunk_hz)] {
             if let Some(hz) = value {
                 if !(hz.is_finite() && hz >= 0.0) {
                     return bad(setting, format!("must be a frequency >= 0 (0: off), got {hz}"));
@@ -123,6 +127,9 @@ impl DetailOptions {
         }
         if let Some(hz) = request.rotation_hz {
             sampler.rotation_hz = low_pass_cutoff(hz);
+        }
+        if let Some(hz) = request.trunk_hz {
+            sampler.trunk_hz = low_pass_cutoff(hz);
         }
         let width_s = request.softmask_width.unwrap_or(side.sampler.softmask_width);
         let method = match method {

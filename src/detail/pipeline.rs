@@ -193,6 +193,10 @@ pub struct Report {
     pub sampler: SamplerSummary,
     pub seed: u64,
     pub model: String,
+    /// The build that made the output ([`crate::TOOL_VERSION`]); empty in reports from before
+    /// it was recorded.
+    #[serde(default)]
+    pub tool: String,
     /// The input's frame rate and length.
     pub fps: f64,
     pub frames: usize,
@@ -336,7 +340,8 @@ fn detail_checked(prior: &Prior, shot: &Shot, opts: &DetailOptions, progress: &m
         steps_done += 1;
         go_on
     };
-    let mut done = 0usize; // model frames already produced
+    // Model frames already produced.
+    let mut done = 0usize;
     // A long shot's feet are pinned once, over the whole shot: pinned per window, a plant across
     // a seam had one anchor in each window and the cross-fade slid the foot between them
     // (samples/walk: FootSkate 0.136 → 0.106, Jitter 157 → 162, seam jitter ratio 0.92 → 0.90).
@@ -457,6 +462,7 @@ fn detail_checked(prior: &Prior, shot: &Shot, opts: &DetailOptions, progress: &m
         sampler: SamplerSummary::of(&opts.sampler, prior.schedule.timesteps()),
         seed: opts.seed,
         model: prior.source.clone(),
+        tool: crate::TOOL_VERSION.to_string(),
         fps,
         frames,
         output_fps: out_fps,

@@ -40,6 +40,10 @@ pub struct SamplerConfig {
     /// Cut-off (Hz) of the same low-pass on every joint rotation, before the foot lock; `None`
     /// keeps them as sampled. See [`ROTATION_HZ`].
     pub rotation_hz: Option<f64>,
+    /// Cut-off (Hz) of the same low-pass on the trunk: the root's height and the hips' world
+    /// rotation, after the rotations'; `None` keeps them as the rotation low-pass left them.
+    /// See [`TRUNK_HZ`].
+    pub trunk_hz: Option<f64>,
     /// Pin feet through their floor contacts ([`contact::lock_feet`]).
     pub foot_lock: bool,
 }
@@ -58,6 +62,9 @@ pub struct SamplerSummary {
     /// Cut-off of the rotations' low-pass, Hz (absent: off).
     #[serde(default)]
     pub rotation_hz: Option<f64>,
+    /// Cut-off of the trunk's low-pass, Hz (absent: off).
+    #[serde(default)]
+    pub trunk_hz: Option<f64>,
     #[serde(default)]
     pub foot_lock: bool,
 }
@@ -72,18 +79,20 @@ impl SamplerSummary {
             ground_fix: sampler.ground_fix,
             root_path_hz: sampler.root_path_hz,
             rotation_hz: sampler.rotation_hz,
+            trunk_hz: sampler.trunk_hz,
             foot_lock: sampler.foot_lock,
         }
     }
 
     /// One line, e.g. "ddim 50 steps, refine every 5, ground fix on, root path 2 Hz, rotations
-    /// 8 Hz, foot lock on".
+    /// 8 Hz, trunk 4 Hz, foot lock on".
     pub fn describe(&self) -> String {
         let root = self.root_path_hz.map_or("root path as sampled".to_string(), |hz| format!("root path {hz} Hz"));
         let rotations = self.rotation_hz.map_or("rotations as sampled".to_string(), |hz| format!("rotations {hz} Hz"));
+        let trunk = self.trunk_hz.map_or("trunk as sampled".to_string(), |hz| format!("trunk {hz} Hz"));
         let on = |b: bool| if b { "on" } else { "off" };
         format!(
-            "{} {} steps, refine every {}, ground fix {}, {root}, {rotations}, foot lock {}",
+            "{} {} steps, refine every {}, ground fix {}, {root}, {rotations}, {trunk}, foot lock {}",
             self.kind,
             self.steps,
             self.refine_every,
@@ -110,6 +119,17 @@ pub const ROOT_PATH_HZ: f64 = 2.0;
 /// of the pinning (6 Hz: FootSkate 0.21 → 0.23), so it runs before.
 pub const ROTATION_HZ: f64 = 8.0;
 
+/// Default cut-off of the trunk's low-pass: the root's height and the hips' world rotation.
+/// Every joint's world jerk carries the trunk's, and after the other low-passes the hips' own
+/// jerk was still 1.5× real's (30 held-out clips, `examples/jitter_probe.rs`). Neither moves the
+/// joints in the hip's frame, so joint speed and pose-speed FD stay as they were. On 30 held-out
+/// bench clips (README, Results): height alone at 3 / 4 / 5 Hz took Jitter 197 → 185 / 186 / 187,
+/// the hips' rotation as well at 6 / 4 / 3 / 2 Hz → 175 / 170 / 168 / 166, FootSkate 0.145 →
+/// 0.145–0.149, joint speed 0.954 → 0.949–0.955. Below 4 Hz the gain is small; at 4 Hz the
+/// filter moves the real clips' hips by 0.8° rms and their height by 0.2 cm rms (the probe's
+/// section on real clips).
+pub const TRUNK_HZ: f64 = 4.0;
+
 /// A low-pass cut-off as flags and settings spell it: 0 turns the low-pass off.
 pub fn low_pass_cutoff(hz: f64) -> Option<f64> {
     (hz > 0.0).then_some(hz)
@@ -125,6 +145,7 @@ impl SamplerConfig {
             ground_fix: true,
             root_path_hz: Some(ROOT_PATH_HZ),
             rotation_hz: Some(ROTATION_HZ),
+            trunk_hz: Some(TRUNK_HZ),
             foot_lock: true,
         }
     }
@@ -137,6 +158,7 @@ impl SamplerConfig {
             ground_fix: true,
             root_path_hz: Some(ROOT_PATH_HZ),
             rotation_hz: Some(ROTATION_HZ),
+            trunk_hz: Some(TRUNK_HZ),
             foot_lock: true,
         }
     }
@@ -392,24 +414,35 @@ pub fn sample_window(
     Ok(SampledWindow { features: rows, refined_keys: refined })
 }
 
-/// The sampler's low-passes on the first `valid` frames of `x` [1, frames, dim]: the root's
-/// x, z path at `root_path_hz`, every rotation at `rotation_hz`. On normalised features:
-/// normalisation is affine per feature, so this is the same filter as on raw values; rows are
-/// re-orthonormalised later.
+/// The sampler's low-passes on the first `valid` frames of `x` [1, frames, dim]
+/// ([`low_pass_rows`]). On normalised features: normalisation is affine per feature, so this is
+/// the same filter as on raw values; rows are re-orthonormalised later.
 fn low_pass(x: &Tensor, valid: usize, sampler: &SamplerConfig) -> Result<Tensor> {
-    if sampler.root_path_hz.is_none() && sampler.rotation_hz.is_none() {
+    if sampler.root_path_hz.is_none() && sampler.rotation_hz.is_none() && sampler.trunk_hz.is_none() {
         return Ok(x.clone());
     }
     let (_, frames, dim) = x.dims3()?;
     let mut rows = x.flatten_all()?.to_vec1::<f32>()?;
+    low_pass_rows(&mut rows[..valid * dim], sampler);
+    Ok(Tensor::from_vec(rows, (1, frames, dim), x.device())?)
+}
+
+/// The sampler's low-passes on feature rows [frames × FEATURE_DIM] at the model rate: the root's
+/// x, z path at `root_path_hz`, every rotation at `rotation_hz`, then the root's height and the
+/// hips' rotation at `trunk_hz`. 6D values are left for the caller to re-orthonormalise.
+pub fn low_pass_rows(rows: &mut [f32], sampler: &SamplerConfig) {
     if let Some(hz) = sampler.root_path_hz {
-        filter::low_pass(&mut rows[..valid * dim], dim, &[0, 2], hz, MODEL_FPS);
+        filter::low_pass(rows, FEATURE_DIM, &[0, 2], hz, MODEL_FPS);
     }
     if let Some(hz) = sampler.rotation_hz {
-        let rotations: Vec<usize> = (ROOT_DIMS..dim).collect();
-        filter::low_pass(&mut rows[..valid * dim], dim, &rotations, hz, MODEL_FPS);
+        let rotations: Vec<usize> = (ROOT_DIMS..FEATURE_DIM).collect();
+        filter::low_pass(rows, FEATURE_DIM, &rotations, hz, MODEL_FPS);
     }
-    Ok(Tensor::from_vec(rows, (1, frames, dim), x.device())?)
+    if let Some(hz) = sampler.trunk_hz {
+        let hips = features::rot_offset(0);
+        let trunk: Vec<usize> = std::iter::once(1).chain(hips..hips + 6).collect();
+        filter::low_pass(rows, FEATURE_DIM, &trunk, hz, MODEL_FPS);
+    }
 }
 
 /// [`contact::lock_feet`] on the first `valid` frames of the normalised window `x` [1, frames, dim].

@@ -23,9 +23,9 @@ pub const LOCK_FILE: &str = ".unblock-watch.lock";
 /// Version of what the content hash covers; bump it when that changes.
 const HASH_SCHEME: &str = "unblock-watch-hash-1";
 
-/// The hash recorded in a report's `content_hash`: 128-bit FNV-1a over the BVH bytes, the
-/// sidecar bytes (or their absence), the model fingerprint and the overrides, each
-/// length-prefixed. Hex, 32 digits.
+/// The hash recorded in a report's `content_hash`: 128-bit FNV-1a over this build
+/// ([`crate::TOOL_VERSION`]), the BVH bytes, the sidecar bytes (or their absence), the model
+/// fingerprint and the overrides, each length-prefixed. Hex, 32 digits.
 pub fn content_hash(bvh: &[u8], sidecar: Option<&[u8]>, model_fingerprint: &str, request: &DetailRequest) -> String {
     const OFFSET: u128 = 0x6c62272e07bb014262b821756295c58d;
     const PRIME: u128 = 0x0000000001000000000000000000013b;
@@ -37,6 +37,7 @@ pub fn content_hash(bvh: &[u8], sidecar: Option<&[u8]>, model_fingerprint: &str,
         }
     };
     eat(HASH_SCHEME.as_bytes());
+    eat(crate::TOOL_VERSION.as_bytes());
     eat(bvh);
     match sidecar {
         Some(s) => {

@@ -1,6 +1,7 @@
 //! Synthetic blocking cases (Goel et al., sec. 4.2). Owns: making a blocking [`Case`] from a real
 //! window ([`synthetic_case`]), the per-clip rng it is drawn from ([`case_rng`]), and writing a
-//! case as BVH + sidecar so `unblock detail` can re-run it ([`write_case`]).
+//! case as BVH + sidecar so `unblock detail` can re-run it ([`write_case`]), and the tolerances
+//! a benchmark row gives its keys ([`KeyTolerance`]).
 //!
 //! From a real 3 s window Y: 2 to 10 key frames at least 0.25 s apart; per key a random subset of
 //! the important joints (root, shoulders, elbows, hips, knees; the root always) keeps its real
@@ -16,6 +17,7 @@ use rand::seq::SliceRandom;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
+use crate::detail::sidecar::{DEFAULT_POSED_TOLERANCE, DEFAULT_UNPOSED_TOLERANCE};
 use crate::model::refine::{ModelKey, WindowProblem};
 use crate::motion::features::{self, FEATURE_DIM, MODEL_FPS};
 use crate::motion::metrics::KeyPose;
@@ -32,6 +34,37 @@ pub const MIN_KEY_GAP: usize = 5;
 pub const MAX_KEY_SHIFT: i64 = KEY_SHIFT_FRAMES;
 /// The rest pose of a joint in 6D (identity rotation).
 pub const REST_6D: [f32; 6] = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0];
+
+/// The tolerances a benchmark row gives every key's joints.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum KeyTolerance {
+    /// One c on every joint (the paper's experiments; 1 for methods that take none).
+    Uniform(f32),
+    /// One c on the joints a key poses, another on those it leaves at rest: what `unblock
+    /// detail` gives a blocking without `--tolerance` or a sidecar.
+    PosedUnposed { posed: f32, unposed: f32 },
+}
+
+impl KeyTolerance {
+    /// `unblock detail`'s defaults ([`DEFAULT_POSED_TOLERANCE`], [`DEFAULT_UNPOSED_TOLERANCE`]).
+    pub const DETAIL_DEFAULTS: KeyTolerance =
+        KeyTolerance::PosedUnposed { posed: DEFAULT_POSED_TOLERANCE, unposed: DEFAULT_UNPOSED_TOLERANCE };
+
+    /// Every joint's tolerance in a key posing `posed`.
+    pub fn of_key(self, posed: &[bool; NUM_JOINTS]) -> [f32; NUM_JOINTS] {
+        match self {
+            KeyTolerance::Uniform(c) => [c; NUM_JOINTS],
+            KeyTolerance::PosedUnposed { posed: p, unposed: u } => posed.map(|is_posed| if is_posed { p } else { u }),
+        }
+    }
+}
+
+/// A uniform c, or none (c = 1: keys kept as blocked).
+impl From<Option<f32>> for KeyTolerance {
+    fn from(c: Option<f32>) -> KeyTolerance {
+        KeyTolerance::Uniform(c.unwrap_or(1.0))
+    }
+}
 
 /// One blocking key of a synthetic case.
 #[derive(Clone, Debug, PartialEq)]
@@ -67,15 +100,15 @@ impl Case {
         self.clip.len() / FEATURE_DIM
     }
 
-    /// The refinement problem: every key with tolerance `c` on every joint (1 when `None`).
-    pub fn problem(&self, c: Option<f32>) -> WindowProblem {
-        let c = c.unwrap_or(1.0);
+    /// The refinement problem: every key with `tolerance` (a uniform `Some(c)`, or `None` for 1).
+    pub fn problem(&self, tolerance: impl Into<KeyTolerance>) -> WindowProblem {
+        let tolerance = tolerance.into();
         WindowProblem {
             valid: self.frames(),
             keys: self
                 .keys
                 .iter()
-                .map(|k| ModelKey { frame: k.frame as i64, pose: k.pose.clone(), tolerance: [c; NUM_JOINTS], posed: k.posed })
+                .map(|k| ModelKey { frame: k.frame as i64, pose: k.pose.clone(), tolerance: tolerance.of_key(&k.posed), posed: k.posed })
                 .collect(),
             carried: Vec::new(),
         }

@@ -20,7 +20,7 @@ use anyhow::{bail, Context, Result};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
-use super::cases::Case;
+use super::cases::{Case, KeyTolerance};
 use super::clips::relativize;
 use super::interpolate::{interpolated_window, Interpolation};
 use super::BenchProgress;
@@ -36,8 +36,8 @@ pub const FID_BOOTSTRAP_REPS: usize = 200;
 /// How a row's windows are made.
 #[derive(Clone, Debug)]
 pub enum Generator {
-    /// Sampled by the model with a method, the uniform tolerance c (None: 1) and a sampler.
-    Model { method: MethodParams, c: Option<f32>, sampler: SamplerConfig },
+    /// Sampled by the model with a method, the keys' tolerances and a sampler.
+    Model { method: MethodParams, tolerance: KeyTolerance, sampler: SamplerConfig },
     /// The blocking's keys interpolated on the BVH channels, no model.
     Keys(Interpolation),
 }
@@ -50,8 +50,8 @@ pub struct EvalConfig {
 }
 
 impl EvalConfig {
-    pub fn model(label: impl Into<String>, method: MethodParams, c: Option<f32>, sampler: SamplerConfig) -> EvalConfig {
-        EvalConfig { label: label.into(), generator: Generator::Model { method, c, sampler } }
+    pub fn model(label: impl Into<String>, method: MethodParams, tolerance: impl Into<KeyTolerance>, sampler: SamplerConfig) -> EvalConfig {
+        EvalConfig { label: label.into(), generator: Generator::Model { method, tolerance: tolerance.into(), sampler } }
     }
 
     /// The interpolated keys' row, labelled with [`Interpolation::name`].
@@ -222,9 +222,9 @@ pub fn embed_windows(encoder: &MotionEncoder, windows: &[Vec<f32>]) -> Result<Ve
 fn generate(prior: &Prior, case: &Case, generator: &Generator, seed: u64) -> Result<(Vec<f32>, f64)> {
     let started = Instant::now();
     let window = match generator {
-        Generator::Model { method, c, sampler } => {
+        Generator::Model { method, tolerance, sampler } => {
             let mut rng = ChaCha8Rng::seed_from_u64(seed);
-            refine::sample_window(prior, &case.problem(*c), *method, sampler, &mut rng, &mut || true)?.features
+            refine::sample_window(prior, &case.problem(*tolerance), *method, sampler, &mut rng, &mut || true)?.features
         }
         Generator::Keys(kind) => interpolated_window(case, *kind)?,
     };

@@ -1,23 +1,34 @@
 //! The methods of Table 1 (Goel et al., sec. 4.2 "Baselines"). Owns: the table's model rows and
-//! their labels ([`table_methods`]), and picking some of them by label or name ([`select_methods`]).
+//! their labels ([`table_methods`]; first the row of `unblock detail`'s defaults,
+//! [`defaults_label`]), and picking some of them by label or name ([`select_methods`]).
 //! The interpolated keys a user compares against are in [`super::interpolate`].
 
 use anyhow::{bail, Result};
 
+use super::cases::KeyTolerance;
 use crate::detail;
+use crate::detail::sidecar::{DEFAULT_POSED_TOLERANCE, DEFAULT_UNPOSED_TOLERANCE};
 use crate::model::refine::MethodParams;
 use crate::motion::features::MODEL_FPS;
 
 /// Soft-mask half width of the table's soft-mask rows: 0.5 s.
 pub const SOFTMASK_WIDTH_FRAMES: f32 = 0.5 * MODEL_FPS as f32;
 
-/// A method row: label, method and the uniform tolerance c (None: 1).
-pub type BenchMethod = (String, MethodParams, Option<f32>);
+/// A method row: label, method and the keys' tolerances.
+pub type BenchMethod = (String, MethodParams, KeyTolerance);
 
-/// The rows of the paper's Table 1, labelled with [`detail::method_label`].
+/// Label of the row that details as `unblock detail` does by default: refine with posed joints
+/// at c = 0.85 and unposed ones at 0.5 (the paper's Table 1 uses one c on every joint).
+pub fn defaults_label() -> String {
+    format!("refine posed={DEFAULT_POSED_TOLERANCE} unposed={DEFAULT_UNPOSED_TOLERANCE}")
+}
+
+/// The rows of the paper's Table 1, labelled with [`detail::method_label`], after the row of
+/// `unblock detail`'s defaults ([`defaults_label`]).
 pub fn table_methods() -> Vec<BenchMethod> {
-    let row = |m: MethodParams, c: Option<f32>| (detail::method_label(&m, c), m, c);
+    let row = |m: MethodParams, c: Option<f32>| (detail::method_label(&m, c), m, KeyTolerance::from(c));
     vec![
+        (defaults_label(), MethodParams::Refine { running: false }, KeyTolerance::DETAIL_DEFAULTS),
         row(MethodParams::Refine { running: false }, Some(0.85)),
         row(MethodParams::Refine { running: false }, Some(0.5)),
         row(MethodParams::NoTolerance, None),

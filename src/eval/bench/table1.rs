@@ -22,7 +22,7 @@ use super::evaluate::{
     FID_BOOTSTRAP_REPS,
 };
 use super::interpolate::Interpolation;
-use super::methods::{select_methods, table_methods};
+use super::methods::{defaults_label, select_methods, table_methods};
 use super::{load_encoder, sig3, with_ext, BenchOptions};
 use crate::detail;
 use crate::eval::encoder::MotionEncoder;
@@ -413,6 +413,7 @@ pub fn markdown(r: &BenchReport) -> String {
     s.push_str(&format!("- model: {}; FID encoder: {}; FID interval: 95% bootstrap, {} reps\n", r.model, r.encoder, r.fid_bootstrap_reps));
     s.push_str("- units: FootSkate = fraction of contact foot-frames sliding > 0.5 m/s; Jitter m/s³; KE m (root-relative joint positions at the authored key frames; KE over posed joints, KE(all) over all 19, KE L / KE R over the posed joints of the left / right side)\n");
     s.push_str("- speed ÷ real: mean joint speed in the hip's frame ÷ the real clips'; PS-FD: Fréchet distance of per-frame joint positions in the hip's frame (m) and their speeds (m/s) against the real windows (no learned encoder); floors: real clips against training-split windows\n");
+    s.push_str(&format!("- {}: `unblock detail`'s default tolerances (the paper's rows give every joint one c)\n", defaults_label()));
     s.push_str("- linear / spline: the blocking keys interpolated per BVH channel after an Euler filter (linear; Catmull-Rom), as a DCC does, no model\n\n");
     s.push_str(&table_markdown(&View::of_report(r)));
     for g in &r.groups {
@@ -488,8 +489,9 @@ pub fn ratios(r: &BenchReport) -> String {
 }
 
 /// Targets of the issue "Detail, not smoothing", per refine row: joint speed 0.9–1.1 × real;
-/// pose-speed FD ≤ 0.8 × the spline's; FootSkate and Jitter ≤ 1.2 × real; KE ≤ 8 cm at
-/// c = 0.85; KE of the left and right side within 20 % of each other (larger ÷ smaller ≤ 1.2);
+/// pose-speed FD ≤ 0.8 × the spline's; FootSkate and Jitter ≤ 1.2 × real; KE ≤ 8 cm where
+/// posed joints have c = 0.85 (the c = 0.85 row and `unblock detail`'s defaults); KE of the
+/// left and right side within 20 % of each other (larger ÷ smaller ≤ 1.2);
 /// and Table 1's: beats no-tolerance and every other baseline (the non-refine model rows) on
 /// FootSkate, Jitter and FID, FootSkate ÷ no-tolerance ≤ 0.63 and Jitter ÷ no-tolerance ≤ 0.79.
 /// For the table over every clip, then each group's.
@@ -503,7 +505,7 @@ pub fn targets(r: &BenchReport) -> String {
     s
 }
 
-/// KE bound of the c = 0.85 refine row, metres.
+/// KE bound of the refine rows whose posed joints have c = 0.85, metres.
 const KE_TARGET_M: f64 = 0.08;
 
 fn targets_of(v: &View) -> String {
@@ -517,7 +519,7 @@ fn targets_of(v: &View) -> String {
     let spline = v.row(Interpolation::Spline.name());
     let base = v.row(&detail::method_label(&MethodParams::NoTolerance, None));
     let baselines: Vec<&BenchRow> = v.rows.iter().filter(|x| !x.method.starts_with("refine")).collect();
-    let at_085 = detail::method_label(&MethodParams::Refine { running: false }, Some(0.85));
+    let at_085 = [detail::method_label(&MethodParams::Refine { running: false }, Some(0.85)), defaults_label()];
     type Cell<'a> = Box<dyn Fn(&BenchRow) -> String + 'a>;
     let mut lines: Vec<(String, Cell)> = vec![
         (
@@ -540,8 +542,8 @@ fn targets_of(v: &View) -> String {
             Box::new(|x: &BenchRow| judged(sig3(x.jitter), x.jitter <= 1.2 * f.jitter)),
         ),
         (
-            format!("KE ≤ {KE_TARGET_M} m at c = 0.85"),
-            Box::new(move |x: &BenchRow| if x.method == at_085 { judged(sig3(x.ke), x.ke <= KE_TARGET_M) } else { "-".into() }),
+            format!("KE ≤ {KE_TARGET_M} m at c = 0.85 on posed joints"),
+            Box::new(move |x: &BenchRow| if at_085.contains(&x.method) { judged(sig3(x.ke), x.ke <= KE_TARGET_M) } else { "-".into() }),
         ),
         (
             "KE L vs R within 20 %".into(),
