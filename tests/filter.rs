@@ -1,9 +1,11 @@
 //! The zero-phase low-pass the sampler runs on the root's path, its height, the hips' and every
-//! joint's rotation, and which feature columns each of the sampler's low-passes touches.
+//! joint's rotation and the legs' after the foot lock, and which feature columns each of the
+//! sampler's low-passes touches.
 
-use unblock::model::refine::{low_pass_rows, SamplerConfig};
+use unblock::model::refine::{lock_feet_rows, low_pass_rows, SamplerConfig};
 use unblock::motion::features::{rot_offset, FEATURE_DIM};
 use unblock::motion::filter::low_pass;
+use unblock::motion::skeleton::{index_of, NUM_JOINTS};
 
 const FPS: f64 = 20.0;
 
@@ -92,19 +94,53 @@ fn each_sampler_low_pass_filters_its_own_columns() {
     for (sampler, filtered) in cases {
         let mut rows = noisy.clone();
         low_pass_rows(&mut rows, &sampler);
-        for c in 0..FEATURE_DIM {
-            let (before, after) = (feature_column(&noisy, c), feature_column(&rows, c));
-            if filtered.contains(&c) {
-                assert!(jerk_rms(&after) * 2.0 < jerk_rms(&before), "{sampler:?}: column {c} kept its noise");
-            } else {
-                assert_eq!(before, after, "{sampler:?}: column {c} was changed");
-            }
-        }
+        // White noise at 20 fps: an 8 Hz cut-off takes 26–61 % of a 60-frame column's jerk off.
+        assert_only_smoothed(&noisy, &rows, &filtered, 0.8, &format!("{sampler:?}"));
     }
     // Nothing on: nothing changes.
     let mut rows = noisy.clone();
     low_pass_rows(&mut rows, &off);
     assert_eq!(rows, noisy);
+}
+
+#[test]
+fn the_legs_low_pass_after_the_foot_lock_touches_only_the_legs() {
+    // A standing body whose every joint trembles: identity rotations plus white noise.
+    let frames = 60;
+    let mut noise = noise_source();
+    let mut trembling = vec![0f32; frames * FEATURE_DIM];
+    for row in trembling.chunks_mut(FEATURE_DIM) {
+        row[1] = 0.9;
+        for j in 0..NUM_JOINTS {
+            let o = rot_offset(j);
+            for (d, identity) in [1.0, 0.0, 0.0, 0.0, 1.0, 0.0].iter().enumerate() {
+                row[o + d] = identity + 0.05 * noise() as f32;
+            }
+        }
+    }
+    let locked_only = SamplerConfig { leg_hz: None, ..SamplerConfig::fast() };
+    let smoothed = SamplerConfig { leg_hz: Some(5.0), ..SamplerConfig::fast() };
+    let (mut a, mut b) = (trembling.clone(), trembling.clone());
+    lock_feet_rows(&mut a, &locked_only);
+    lock_feet_rows(&mut b, &smoothed);
+    let legs: Vec<usize> = ["lThigh", "lShin", "lFoot", "rThigh", "rShin", "rFoot"]
+        .iter()
+        .flat_map(|n| rot_offset(index_of(n).unwrap())..rot_offset(index_of(n).unwrap()) + 6)
+        .collect();
+    assert_only_smoothed(&a, &b, &legs, 0.5, "the legs' low-pass");
+}
+
+/// Columns in `smoothed` kept under `ratio` of their jerk from `before` to `after`; every other
+/// column is unchanged.
+fn assert_only_smoothed(before: &[f32], after: &[f32], smoothed: &[usize], ratio: f64, what: &str) {
+    for c in 0..FEATURE_DIM {
+        let (b, a) = (feature_column(before, c), feature_column(after, c));
+        if smoothed.contains(&c) {
+            assert!(jerk_rms(&a) < ratio * jerk_rms(&b), "{what}: column {c} kept its noise");
+        } else {
+            assert_eq!(b, a, "{what}: column {c} was changed");
+        }
+    }
 }
 
 fn feature_column(rows: &[f32], c: usize) -> Vec<f64> {

@@ -9,7 +9,7 @@ use std::time::Duration;
 use anyhow::Result;
 use unblock::eval::bench::{self, BenchProgress, ProbeOptions, PROBE_TIMESTEPS};
 use unblock::model::method::SamplerKind;
-use unblock::model::refine::{low_pass_cutoff, SamplerConfig, ROOT_PATH_HZ, ROTATION_HZ, TRUNK_HZ};
+use unblock::model::refine::{low_pass_cutoff, SamplerConfig, LEG_HZ, ROOT_PATH_HZ, ROTATION_HZ, TRUNK_HZ};
 use unblock::model::Progress;
 
 use crate::cli::progress::Bar;
@@ -44,6 +44,10 @@ pub struct BenchArgs {
     /// low-pass left it; default 4).
     #[arg(long)]
     pub trunk_hz: Option<f64>,
+    /// Low-pass cut-off of the legs' rotations after the foot lock in Hz (0: as the lock's IK
+    /// left them; default 5).
+    #[arg(long)]
+    pub leg_hz: Option<f64>,
     /// Leave the feet where the model put them (no pinning of floor contacts).
     #[arg(long)]
     pub no_foot_lock: bool,
@@ -101,6 +105,7 @@ impl BenchArgs {
                 rotation_hz: low_pass_cutoff(self.rotation_hz.unwrap_or(ROTATION_HZ)),
                 trunk_hz: low_pass_cutoff(self.trunk_hz.unwrap_or(TRUNK_HZ)),
                 foot_lock: !self.no_foot_lock,
+                leg_hz: low_pass_cutoff(self.leg_hz.unwrap_or(LEG_HZ)),
                 ..SamplerConfig::of_kind(self.sampler)
             },
             model_dir: self.model.clone(),

@@ -69,6 +69,10 @@ pub struct DetailArgs {
     /// low-pass left it; default 4).
     #[arg(long)]
     pub trunk_hz: Option<f64>,
+    /// Low-pass cut-off of the legs' rotations after the foot lock in Hz (0: as the lock's IK
+    /// left them; default 5).
+    #[arg(long)]
+    pub leg_hz: Option<f64>,
     /// Output frame rate (default: the input's, or 30 for a key export below 10 fps).
     #[arg(long)]
     pub fps: Option<f64>,
@@ -95,6 +99,7 @@ impl DetailArgs {
             rotation_hz: self.rotation_hz,
             trunk_hz: self.trunk_hz,
             no_foot_lock: self.no_foot_lock,
+            leg_hz: self.leg_hz,
         }
     }
 }

@@ -59,6 +59,10 @@ pub struct TrainArgs {
     /// Weight of the jerk (third frame difference) error next to the x0 error.
     #[arg(long, default_value_t = 0.0)]
     pub jerk_weight: f32,
+    /// Share of R's training keys that pose only some joints, the rest at the rest pose, as a
+    /// blocking does (0: every key a full pose, as in Goel et al.).
+    #[arg(long, default_value_t = 0.0)]
+    pub partial_keys: f64,
     /// Threads each step's batch is split over (0: every core). Another count gives the same
     /// run up to float rounding; resume with the same count to continue it exactly.
     #[arg(long, default_value_t = 0)]
@@ -81,8 +85,10 @@ pub fn train(a: &TrainArgs) -> Result<()> {
     anyhow::ensure!(a.ema.is_finite() && (0.0..1.0).contains(&a.ema), "--ema must be in [0, 1)");
     anyhow::ensure!(a.jerk_weight.is_finite() && a.jerk_weight >= 0.0, "--jerk-weight must be a number ≥ 0");
     anyhow::ensure!(a.lr.is_finite() && a.lr > 0.0, "--lr must be a positive number");
+    anyhow::ensure!(a.partial_keys.is_finite() && (0.0..=1.0).contains(&a.partial_keys), "--partial-keys must be in [0, 1]");
     let data = data_dir(&a.data);
-    let ds = load(&data, &a.cache)?;
+    let mut ds = load(&data, &a.cache)?;
+    ds.partial_keys = a.partial_keys;
     eprint!("{}", ds.summary());
     let model = match a.size {
         ModelSize::Default => ModelConfig::default_cpu(FEATURE_DIM, WINDOW),

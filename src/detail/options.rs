@@ -49,6 +49,10 @@ pub struct DetailRequest {
     /// Leave feet sliding where the model put them (no contact pinning).
     #[serde(default)]
     pub no_foot_lock: bool,
+    /// Cut-off (Hz) of the legs' low-pass after the foot lock; 0 turns it off
+    /// (default [`crate::model::refine::LEG_HZ`]).
+    #[serde(default)]
+    pub leg_hz: Option<f64>,
 }
 
 /// Output rate of a key export (one frame per key, below [`KEY_EXPORT_FPS`]) unless `--fps` says.
@@ -90,7 +94,9 @@ impl DetailRequest {
                 return bad("fps", format!("must be in [1, 1000] frames per second, got {fps}"));
             }
         }
-        for (setting, value) in [("root_path_hz", self.root_path_hz), ("rotation_hz", self.rotation_hz), ("trunk_hz", self.trunk_hz)] {
+        for (setting, value) in
+            [("root_path_hz", self.root_path_hz), ("rotation_hz", self.rotation_hz), ("trunk_hz", self.trunk_hz), ("leg_hz", self.leg_hz)]
+        {
             if let Some(hz) = value {
                 if !(hz.is_finite() && hz >= 0.0) {
                     return bad(setting, format!("must be a frequency >= 0 (0: off), got {hz}"));
@@ -130,6 +136,9 @@ impl DetailOptions {
         }
         if let Some(hz) = request.trunk_hz {
             sampler.trunk_hz = low_pass_cutoff(hz);
+        }
+        if let Some(hz) = request.leg_hz {
+            sampler.leg_hz = low_pass_cutoff(hz);
         }
         let width_s = request.softmask_width.unwrap_or(side.sampler.softmask_width);
         let method = match method {

@@ -391,10 +391,10 @@ fn detail_checked(prior: &Prior, shot: &Shot, opts: &DetailOptions, progress: &m
     progress.advance(total_steps, total_steps);
     let sampling_s = sampling.elapsed().as_secs_f64();
 
-    let mut model_rate = features::from_features(&out, MODEL_FPS, origin);
     if lock_whole_shot {
-        contact::lock_feet(&mut model_rate);
+        refine::lock_feet_rows(&mut out, &opts.sampler);
     }
+    let mut model_rate = features::from_features(&out, MODEL_FPS, origin);
     for r in &mut model_rate.root {
         r[1] += floor_cm;
     }

@@ -20,7 +20,7 @@ pub use crate::model::window::{carry_weight, joint_dims, tolerance_row, MethodPa
 use crate::model::{Cancelled, Denoiser, Prior};
 use crate::motion::features::{self, Normalizer, FEATURE_DIM, MODEL_FPS, ROOT_DIMS};
 use crate::motion::kinematics::{mat_to_6d, sixd_to_mat};
-use crate::motion::skeleton::NUM_JOINTS;
+use crate::motion::skeleton::{index_of, NUM_JOINTS};
 use crate::motion::{contact, filter};
 
 pub use crate::model::method::SamplerKind;
@@ -46,6 +46,9 @@ pub struct SamplerConfig {
     pub trunk_hz: Option<f64>,
     /// Pin feet through their floor contacts ([`contact::lock_feet`]).
     pub foot_lock: bool,
+    /// Cut-off (Hz) of the same low-pass on the legs' rotations after the foot lock; `None`
+    /// keeps the lock's IK as it is. See [`LEG_HZ`].
+    pub leg_hz: Option<f64>,
 }
 
 /// A sampler as reports and benchmarks show it.
@@ -67,6 +70,9 @@ pub struct SamplerSummary {
     pub trunk_hz: Option<f64>,
     #[serde(default)]
     pub foot_lock: bool,
+    /// Cut-off of the legs' low-pass after the foot lock, Hz (absent: off).
+    #[serde(default)]
+    pub leg_hz: Option<f64>,
 }
 
 impl SamplerSummary {
@@ -81,23 +87,28 @@ impl SamplerSummary {
             rotation_hz: sampler.rotation_hz,
             trunk_hz: sampler.trunk_hz,
             foot_lock: sampler.foot_lock,
+            leg_hz: sampler.leg_hz,
         }
     }
 
     /// One line, e.g. "ddim 50 steps, refine every 5, ground fix on, root path 2 Hz, rotations
-    /// 8 Hz, trunk 4 Hz, foot lock on".
+    /// 8 Hz, trunk 4 Hz, foot lock on, legs 5 Hz".
     pub fn describe(&self) -> String {
         let root = self.root_path_hz.map_or("root path as sampled".to_string(), |hz| format!("root path {hz} Hz"));
         let rotations = self.rotation_hz.map_or("rotations as sampled".to_string(), |hz| format!("rotations {hz} Hz"));
         let trunk = self.trunk_hz.map_or("trunk as sampled".to_string(), |hz| format!("trunk {hz} Hz"));
+        let lock = match (self.foot_lock, self.leg_hz) {
+            (false, _) => "foot lock off".to_string(),
+            (true, None) => "foot lock on, legs as locked".to_string(),
+            (true, Some(hz)) => format!("foot lock on, legs {hz} Hz"),
+        };
         let on = |b: bool| if b { "on" } else { "off" };
         format!(
-            "{} {} steps, refine every {}, ground fix {}, {root}, {rotations}, {trunk}, foot lock {}",
+            "{} {} steps, refine every {}, ground fix {}, {root}, {rotations}, {trunk}, {lock}",
             self.kind,
             self.steps,
             self.refine_every,
             on(self.ground_fix),
-            on(self.foot_lock)
         )
     }
 }
@@ -130,6 +141,17 @@ pub const ROTATION_HZ: f64 = 8.0;
 /// section on real clips).
 pub const TRUNK_HZ: f64 = 4.0;
 
+/// Default cut-off of the legs' low-pass after the foot lock. The lock's two-bone IK makes the
+/// legs swing under the hips, but its knee angle changes fastest where the leg is nearly
+/// straight, so after every other cleanup the shins' jerk was 2.1× real's and the feet's 1.6×
+/// (30 held-out clips, `examples/jitter_probe.rs`); without the lock both are at or under
+/// real's. Filtered after the lock, the planted ankles move a little, which the lock's longer
+/// ease ([`contact::EASE_S`]) more than gives back. On 30 held-out bench clips at `detail`'s
+/// default tolerances (README, Results), 8 / 6 / 5 / 4 Hz took Jitter 148 → 145 / 136 / 130 /
+/// 125, FootSkate 0.137 → 0.140 / 0.140 / 0.144 / 0.155 and joint speed 0.918 → 0.916 / 0.909 /
+/// 0.901 / 0.884 × real; with the 0.4 s ease, 5 Hz gave 133, 0.096, 0.932.
+pub const LEG_HZ: f64 = 5.0;
+
 /// A low-pass cut-off as flags and settings spell it: 0 turns the low-pass off.
 pub fn low_pass_cutoff(hz: f64) -> Option<f64> {
     (hz > 0.0).then_some(hz)
@@ -147,6 +169,7 @@ impl SamplerConfig {
             rotation_hz: Some(ROTATION_HZ),
             trunk_hz: Some(TRUNK_HZ),
             foot_lock: true,
+            leg_hz: Some(LEG_HZ),
         }
     }
     /// The paper's sampler: 1000 DDPM steps, refinement every 100.
@@ -160,6 +183,7 @@ impl SamplerConfig {
             rotation_hz: Some(ROTATION_HZ),
             trunk_hz: Some(TRUNK_HZ),
             foot_lock: true,
+            leg_hz: Some(LEG_HZ),
         }
     }
     /// The defaults of a sampler family.
@@ -404,7 +428,7 @@ pub fn sample_window(
     };
     // Smoothed before the exact constraints, so imposed keys and carried frames stay exact.
     let out = low_pass(&out, problem.valid, sampler)?;
-    let out = if sampler.foot_lock { lock_feet(norm, &out, problem.valid)? } else { out };
+    let out = if sampler.foot_lock { lock_feet(norm, &out, problem.valid, sampler)? } else { out };
     let out = constrain(out)?;
     let mut rows = raw(norm, &out)?;
     rows.truncate(problem.valid * FEATURE_DIM);
@@ -445,14 +469,30 @@ pub fn low_pass_rows(rows: &mut [f32], sampler: &SamplerConfig) {
     }
 }
 
-/// [`contact::lock_feet`] on the first `valid` frames of the normalised window `x` [1, frames, dim].
-fn lock_feet(norm: &Normalizer, x: &Tensor, valid: usize) -> Result<Tensor> {
+/// [`lock_feet_rows`] on the first `valid` frames of the normalised window `x` [1, frames, dim].
+fn lock_feet(norm: &Normalizer, x: &Tensor, valid: usize, sampler: &SamplerConfig) -> Result<Tensor> {
     let frames = x.dim(1)?;
     let mut rows = raw(norm, x)?;
-    let mut motion = features::from_features(&rows[..valid * FEATURE_DIM], MODEL_FPS, [0.0, 0.0]);
-    contact::lock_feet(&mut motion);
-    rows[..valid * FEATURE_DIM].copy_from_slice(&features::to_features(&motion, Some([0.0, 0.0])).0);
+    lock_feet_rows(&mut rows[..valid * FEATURE_DIM], sampler);
     to_tensor(&normalized(norm, &rows), 1, frames)
+}
+
+/// The foot lock on raw feature rows [frames × FEATURE_DIM] at the model rate:
+/// [`contact::lock_feet`], then the legs' rotations low-passed at `leg_hz`. As with
+/// [`low_pass_rows`], 6D values are left for the caller to re-orthonormalise.
+pub fn lock_feet_rows(rows: &mut [f32], sampler: &SamplerConfig) {
+    // The lock is translation-invariant, so the rows' own origin serves.
+    let mut motion = features::from_features(rows, MODEL_FPS, [0.0, 0.0]);
+    contact::lock_feet(&mut motion);
+    rows.copy_from_slice(&features::to_features(&motion, Some([0.0, 0.0])).0);
+    if let Some(hz) = sampler.leg_hz {
+        let legs: Vec<usize> = ["lThigh", "lShin", "lFoot", "rThigh", "rShin", "rFoot"]
+            .iter()
+            .map(|name| features::rot_offset(index_of(name).expect("a canonical joint")))
+            .flat_map(|o| o..o + 6)
+            .collect();
+        filter::low_pass(rows, FEATURE_DIM, &legs, hz, MODEL_FPS);
+    }
 }
 
 /// R (with condition X) and U (null condition) on the same noisy motion, as one batch of two.

@@ -7,7 +7,8 @@
 //! by two-bone IK on thigh and shin that keeps the foot's world rotation, eased in and out over
 //! [`EASE_S`]. Runs less than [`MERGE_GAP_S`] apart are one plant. Where the foot is not on
 //! the floor (the eases, the gaps inside a plant) the pins' horizontal corrections are
-//! low-passed at [`PIN_SMOOTH_HZ`] before the IK, so no pin starts or ends with a jolt. Heights are left alone here; [`lift_feet_to_floor`] is the ground fix's leg IK.
+//! low-passed at [`PIN_SMOOTH_HZ`] before the IK, so no pin starts or ends with a jolt. Heights
+//! are left alone here; [`lift_feet_to_floor`] is the ground fix's leg IK.
 
 use std::ops::Range;
 
@@ -23,8 +24,14 @@ pub const MIN_CONTACT_S: f64 = 0.1;
 /// faster than that), 2.5 m/s brought FootSkate from 0.51 to 0.24 (real 0.17) and joint speed
 /// from 0.70 to 0.98 × real, 3 m/s began to pin swinging feet (pose-speed FD rose).
 pub const LOCK_SPEED_MS: f64 = 2.5;
-/// Time over which a pin is eased in before a contact and out after it, seconds.
-pub const EASE_S: f64 = 0.2;
+/// Time over which a pin is eased in before a contact and out after it, seconds. Chosen with
+/// the legs' low-pass after the lock ([`crate::model::refine::LEG_HZ`]) on 30 held-out bench
+/// clips at `detail`'s default tolerances (README, Results): 0.2 / 0.3 / 0.4 / 0.5 s with legs at
+/// 5 Hz gave FootSkate 0.144 / 0.115 / 0.096 / 0.085, Jitter 130 / 132 / 133 / 135, joint speed
+/// 0.901 / 0.917 / 0.932 / 0.945 × real and pose-speed FD 0.95 / 0.98 / 1.03 / 1.11. Before the
+/// pins' corrections were smoothed ([`PIN_SMOOTH_HZ`]) and the legs filtered, a longer ease
+/// raised the legs' jerk.
+pub const EASE_S: f64 = 0.4;
 /// Contacts of one foot less than this apart are one plant, pinned to one anchor. The sampler's
 /// planted feet flicker over the contact thresholds (a frame or two a little high, or sliding
 /// faster than [`LOCK_SPEED_MS`]); pinned piece by piece, each piece to its own mean, the ankle

@@ -19,6 +19,7 @@ use crate::model::Progress;
 use crate::motion::bvh::Bvh;
 use crate::motion::features::{self, Normalizer, FEATURE_DIM};
 use crate::motion::retarget::{BindPose, RigMapping, RigOverrides};
+use crate::motion::skeleton::{self, IMPORTANT_JOINTS, NUM_JOINTS};
 use crate::train::{Batch, BatchSource, Split};
 
 pub use crate::motion::features::{MODEL_FPS, WINDOW};
@@ -219,6 +220,9 @@ pub struct MocapDataset {
     pub train_windows: Vec<(usize, usize, usize)>,
     pub test_windows: Vec<(usize, usize, usize)>,
     pub normalizer: Normalizer,
+    /// Share of training keys posed partially ([`random_key_condition`]); 0 until a trainer
+    /// sets it.
+    pub partial_keys: f64,
 }
 
 fn cache_key(data_dir: &Path, files: &[PathBuf], manifest_text: &str) -> u64 {
@@ -292,6 +296,7 @@ impl MocapDataset {
             train_windows,
             test_windows,
             normalizer: Normalizer { mean: vec![0.0; FEATURE_DIM], std: vec![1.0; FEATURE_DIM] },
+            partial_keys: 0.0,
         };
         ds.normalizer = ds.fit_normalizer();
         ds
@@ -345,21 +350,52 @@ impl MocapDataset {
     }
 }
 
-/// Training condition as in Goel et al.: 2-10 full-pose keys of the real clip, each moved by up to
-/// ±[`KEY_SHIFT_FRAMES`], linearly interpolated over the window.
-pub fn random_key_condition(rng: &mut ChaCha8Rng, clip: &[f32], valid: usize) -> Vec<f32> {
+/// The rest pose of a joint in 6D (identity rotation): where a blocking's unposed joints sit.
+pub const REST_6D: [f32; 6] = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0];
+
+/// The joints a synthetic blocking key poses (the paper's sec. 4.2): the hip always, each other
+/// important joint with probability 1/2; the rest stay at the rest pose.
+pub fn random_posed_joints(rng: &mut ChaCha8Rng) -> [bool; NUM_JOINTS] {
+    let mut posed = [false; NUM_JOINTS];
+    for (i, name) in IMPORTANT_JOINTS.iter().enumerate() {
+        let j = skeleton::index_of(name).expect("important joint is canonical");
+        posed[j] = i == 0 || rng.gen_bool(0.5);
+    }
+    posed
+}
+
+/// Puts the joints of a feature row that `posed` leaves out at the rest pose.
+pub fn unpose(row: &mut [f32], posed: &[bool; NUM_JOINTS]) {
+    for j in (0..NUM_JOINTS).filter(|&j| !posed[j]) {
+        let o = features::rot_offset(j);
+        row[o..o + 6].copy_from_slice(&REST_6D);
+    }
+}
+
+/// Training condition as in Goel et al.: 2-10 keys of the real clip, each moved by up to
+/// ±[`KEY_SHIFT_FRAMES`], linearly interpolated over the window. Each key is a full pose, or
+/// with probability `partial_keys` poses only [`random_posed_joints`], as a blocking does and
+/// as the benchmark's blocking does: trained on full poses alone, R follows an unposed joint's
+/// rest pose like a key and holds it still.
+pub fn random_key_condition(rng: &mut ChaCha8Rng, clip: &[f32], valid: usize, partial_keys: f64) -> Vec<f32> {
     let max_keys = valid.clamp(1, 10);
     let count = rng.gen_range(2.min(max_keys)..=max_keys);
     let mut frames: Vec<usize> = rand::seq::index::sample(rng, valid, count).into_vec();
     frames.sort_unstable();
-    let keys: Vec<(f64, &[f32])> = frames
+    let keys: Vec<(f64, Vec<f32>)> = frames
         .iter()
         .map(|&f| {
             let shift = rng.gen_range(-KEY_SHIFT_FRAMES..=KEY_SHIFT_FRAMES);
             let placed = (f as i64 + shift).clamp(0, valid as i64 - 1) as usize;
-            (placed as f64, &clip[f * FEATURE_DIM..(f + 1) * FEATURE_DIM])
+            let mut pose = clip[f * FEATURE_DIM..(f + 1) * FEATURE_DIM].to_vec();
+            // No draw when every key is full, so runs before this option replay exactly.
+            if partial_keys > 0.0 && rng.gen_bool(partial_keys) {
+                unpose(&mut pose, &random_posed_joints(rng));
+            }
+            (placed as f64, pose)
         })
         .collect();
+    let keys: Vec<(f64, &[f32])> = keys.iter().map(|(f, pose)| (*f, pose.as_slice())).collect();
     features::interpolate_keys(&keys, WINDOW)
 }
 
@@ -386,7 +422,7 @@ impl BatchSource for MocapDataset {
             let mirror = rng.gen_bool(0.5);
             let yaw = rng.gen_range(0.0..std::f32::consts::TAU);
             let (mut w, m) = self.window(t, s, v, mirror, yaw);
-            let mut c = random_key_condition(rng, &w, v);
+            let mut c = random_key_condition(rng, &w, v, self.partial_keys);
             self.normalizer.normalize(&mut w);
             self.normalizer.normalize(&mut c);
             x0.extend_from_slice(&w);

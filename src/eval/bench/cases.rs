@@ -22,8 +22,8 @@ use crate::model::refine::{ModelKey, WindowProblem};
 use crate::motion::features::{self, FEATURE_DIM, MODEL_FPS};
 use crate::motion::metrics::KeyPose;
 use crate::motion::retarget::{BindPose, RigMapping, RigOverrides};
-use crate::motion::skeleton::{self, CANONICAL, IMPORTANT_JOINTS, NUM_JOINTS};
-use crate::train::dataset::KEY_SHIFT_FRAMES;
+use crate::motion::skeleton::{self, CANONICAL, NUM_JOINTS};
+use crate::train::dataset::{random_posed_joints, unpose, KEY_SHIFT_FRAMES};
 
 /// Fewest and most keys per synthetic blocking.
 pub const MIN_KEYS: usize = 2;
@@ -32,8 +32,7 @@ pub const MAX_KEYS: usize = 10;
 pub const MIN_KEY_GAP: usize = 5;
 /// Largest timing error of a key, frames (±0.25 s).
 pub const MAX_KEY_SHIFT: i64 = KEY_SHIFT_FRAMES;
-/// The rest pose of a joint in 6D (identity rotation).
-pub const REST_6D: [f32; 6] = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0];
+pub use crate::train::dataset::REST_6D;
 
 /// The tolerances a benchmark row gives every key's joints.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -134,11 +133,6 @@ impl Case {
     }
 }
 
-/// Indices of the important joints in canonical order of [`IMPORTANT_JOINTS`].
-fn important_indices() -> Vec<usize> {
-    IMPORTANT_JOINTS.iter().map(|n| skeleton::index_of(n).expect("important joint is canonical")).collect()
-}
-
 /// Synthetic blocking from a real clip (raw features, `frames * FEATURE_DIM`, at least
 /// [`MIN_KEY_GAP`] + 1 frames), as in the paper's sec. 4.2. Deterministic given the rng state.
 pub fn synthetic_case(clip: &[f32], rng: &mut ChaCha8Rng) -> Case {
@@ -157,20 +151,12 @@ pub fn synthetic_case(clip: &[f32], rng: &mut ChaCha8Rng) -> Case {
     picks.sort_unstable();
     let sources: Vec<usize> = picks.iter().enumerate().map(|(i, p)| p + (MIN_KEY_GAP - 1) * i).collect();
 
-    let important = important_indices();
     let mut used: Vec<usize> = Vec::new();
     let mut keys = Vec::with_capacity(count);
     for &src in &sources {
-        let mut posed = [false; NUM_JOINTS];
-        posed[0] = true;
-        for &j in &important[1..] {
-            posed[j] = rng.gen_bool(0.5);
-        }
+        let posed = random_posed_joints(rng);
         let mut pose = clip[src * FEATURE_DIM..(src + 1) * FEATURE_DIM].to_vec();
-        for j in (0..NUM_JOINTS).filter(|&j| !posed[j]) {
-            let o = features::rot_offset(j);
-            pose[o..o + 6].copy_from_slice(&REST_6D);
-        }
+        unpose(&mut pose, &posed);
         // Timing error, clamped to the clip; authored frames stay distinct (redraw on collision).
         let place = |s: i64| (src as i64 + s).clamp(0, n as i64 - 1) as usize;
         let mut frame = place(rng.gen_range(-MAX_KEY_SHIFT..=MAX_KEY_SHIFT));

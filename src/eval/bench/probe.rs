@@ -103,7 +103,7 @@ fn window_rng(seed: u64, i: usize, stream: u64) -> ChaCha8Rng {
 /// R's training condition for each raw window: [`random_key_condition`] from a rng seeded with
 /// (seed, i). Raw features, like the windows.
 pub fn probe_conditions(windows: &[Vec<f32>], seed: u64) -> Vec<Vec<f32>> {
-    windows.iter().enumerate().map(|(i, w)| random_key_condition(&mut window_rng(seed, i, 0), w, w.len() / FEATURE_DIM)).collect()
+    windows.iter().enumerate().map(|(i, w)| random_key_condition(&mut window_rng(seed, i, 0), w, w.len() / FEATURE_DIM, 0.0)).collect()
 }
 
 /// The probe with the prior's own model: R keeps the condition, U gets the null condition.
