@@ -1,7 +1,7 @@
 //! Where the sampler's jitter sits: jerk by distance to the nearest key, by frequency band and by
 //! joint, and each joint's speed in the hip's frame (what every smoothing costs), for the real
-//! clips and for refine at `unblock detail`'s default tolerances with every cleanup stage, without the foot lock, and as sampled
-//! (no cleanup); then what each of the sampler's low-passes does to the real clips themselves
+//! clips and for refine at `unblock detail`'s default tolerances with every cleanup stage,
+//! without the foot lock, and as sampled (no cleanup); then what each of the sampler's low-passes does to the real clips themselves
 //! (how far it moves them, how much of their jerk it takes: a filter that moves real motion is
 //! removing detail, not error). A diagnostic for choosing cleanup and training changes (README,
 //! Results); Table 1 (`unblock bench`) stays the measure of record.

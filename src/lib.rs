@@ -26,8 +26,10 @@
 //! - [`watch`]: the watch-folder daemon: settled saves -> detailed outputs, job states and events.
 //! - [`tui`]: the terminal dashboard over the daemon: jobs, retiming, quality, speed chart, stick figure, log.
 
-/// This build: the crate version and the commit it was built from (`build.rs`). Reports record
-/// it, and the watcher's content hash covers it, so an upgrade re-details what an older build made.
+/// This build: the crate version and the commit it was built from, `-dirty` if tracked files
+/// differed from it (`build.rs`). `detail`'s reports record it, and the watcher's content hash
+/// covers it, so an upgrade re-details what an older build made (two dirty builds of one commit
+/// share it).
 pub const TOOL_VERSION: &str = concat!(env!("CARGO_PKG_VERSION"), " (", env!("UNBLOCK_COMMIT"), ")");
 
 pub mod atomic;

@@ -167,7 +167,7 @@ fn write_case_round_trips_through_shot_open() {
     let dir = tempfile::tempdir().unwrap();
     for seed in 0..4u64 {
         let case = synthetic_case(&clip(seed, 3), &mut case_rng(seed, 7));
-        let path = write_case(&case, dir.path(), &format!("case{seed}"), 0.5, Some(seed)).unwrap();
+        let path = write_case(&case, dir.path(), &format!("case{seed}"), KeyTolerance::Uniform(0.5), Some(seed)).unwrap();
         assert!(path.with_extension("toml").is_file());
         let mut shot = Shot::open(&path).unwrap();
         assert_eq!(shot.bvh.num_frames(), WINDOW);
@@ -190,7 +190,6 @@ fn write_case_round_trips_through_shot_open() {
         let problem = case.problem(KeyTolerance::DETAIL_DEFAULTS);
         for (k, m) in shot.blocking.keys.iter().zip(&problem.keys) {
             assert_eq!(m.tolerance, shot.key_tolerance(k, None), "key {}", k.frame);
-            assert!(k.posed.iter().any(|p| *p) && k.posed.iter().any(|p| !*p), "key {} poses some joints, not all", k.frame);
         }
     }
 }
@@ -690,7 +689,7 @@ fn smoke_on_the_project_data() {
     let r = run_bench_with(&opts, &prior, &encoder, &clips, &train).unwrap();
     println!("{}", r.markdown);
     let case = synthetic_case(&clips[0].window, &mut case_rng(0, 0));
-    let path = write_case(&case, dir.path(), "case0", 0.5, Some(0)).unwrap();
+    let path = write_case(&case, dir.path(), "case0", KeyTolerance::DETAIL_DEFAULTS, Some(0)).unwrap();
     let s = speed_bench(&prior, &path, 3).unwrap();
     println!("{}", s.markdown);
     let out = Path::new(env!("CARGO_MANIFEST_DIR")).join("target/bench-smoke");

@@ -127,14 +127,13 @@ fn flicker(lifted: std::ops::Range<usize>) -> CanonicalMotion {
 
 #[test]
 fn a_foot_that_flickers_off_the_floor_stays_on_one_spot_and_a_step_does_not() {
-    // Two frames up in the middle of a plant (0.1 s): one plant, one anchor, so the foot is on
-    // the same spot before and after (two anchors would be 5 cm apart; the smoothed correction
-    // sways it a little around the flicker).
+    // Two frames up in the middle of a plant (0.1 s): one plant, one anchor, held through the
+    // gap too, so the foot stays on one spot (two anchors would be 5 cm apart).
     let mut after = flicker(9..11);
     lock_feet(&mut after);
-    let z: Vec<f64> = (0..20).filter(|f| !(7..13).contains(f)).map(|f| ankle(&after, f, "r")[2]).collect();
+    let z: Vec<f64> = (0..20).map(|f| ankle(&after, f, "r")[2]).collect();
     let spread = z.iter().cloned().fold(f64::MIN, f64::max) - z.iter().cloned().fold(f64::MAX, f64::min);
-    assert!(spread < 1.0, "right ankle moves {spread:.2} cm across a {} s flicker: {z:?}", 2.0 / FPS);
+    assert!(spread < 0.5, "right ankle moves {spread:.2} cm across a {} s flicker: {z:?}", 2.0 / FPS);
     // Up for longer than MERGE_GAP_S: two plants, each where its own part of the glide was.
     let gap = (MERGE_GAP_S * FPS) as usize + 2;
     let mut after = flicker(5..5 + gap);

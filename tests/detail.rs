@@ -817,3 +817,28 @@ fn cli_fps_sets_the_output_rate_and_keys_keep_their_time() {
         assert!(!o.status.success() && stderr(&o).contains("--fps"), "--fps {bad}: {}", stderr(&o));
     }
 }
+
+#[test]
+fn cleanup_cut_offs_resolve_0_turns_one_off_and_past_nyquist_is_refused() {
+    use unblock::detail::{DetailError, DetailRequest};
+    use unblock::model::refine::{LEG_HZ, ROTATION_HZ, TRUNK_HZ};
+    let shot = Shot::open(&sample("kick.bvh")).unwrap();
+    let resolved = |r: DetailRequest| DetailOptions::resolve(&shot, &r).map(|o| o.sampler);
+    let defaults = resolved(DetailRequest::default()).unwrap();
+    assert_eq!((defaults.rotation_hz, defaults.trunk_hz, defaults.leg_hz), (Some(ROTATION_HZ), Some(TRUNK_HZ), Some(LEG_HZ)));
+    let set = resolved(DetailRequest { trunk_hz: Some(0.0), leg_hz: Some(3.5), ..DetailRequest::default() }).unwrap();
+    assert_eq!((set.trunk_hz, set.leg_hz, set.rotation_hz), (None, Some(3.5), Some(ROTATION_HZ)));
+    for (setting, request) in [
+        ("leg_hz", DetailRequest { leg_hz: Some(10.0), ..DetailRequest::default() }),
+        ("trunk_hz", DetailRequest { trunk_hz: Some(-1.0), ..DetailRequest::default() }),
+        ("root_path_hz", DetailRequest { root_path_hz: Some(f64::NAN), ..DetailRequest::default() }),
+    ] {
+        match resolved(request) {
+            Err(DetailError::Options { setting: s, message }) => {
+                assert_eq!(s, setting);
+                assert!(message.contains("[0, 10)"), "{message}");
+            }
+            other => panic!("{setting}: {other:?}"),
+        }
+    }
+}

@@ -2,10 +2,10 @@
 //! joint's rotation and the legs' after the foot lock, and which feature columns each of the
 //! sampler's low-passes touches.
 
-use unblock::model::refine::{lock_feet_rows, low_pass_rows, SamplerConfig};
+use unblock::model::refine::{lock_feet_and_smooth_legs, low_pass_rows, SamplerConfig};
 use unblock::motion::features::{rot_offset, FEATURE_DIM};
 use unblock::motion::filter::low_pass;
-use unblock::motion::skeleton::{index_of, NUM_JOINTS};
+use unblock::motion::skeleton::{index_of, LEG_JOINTS, NUM_JOINTS};
 
 const FPS: f64 = 20.0;
 
@@ -121,12 +121,9 @@ fn the_legs_low_pass_after_the_foot_lock_touches_only_the_legs() {
     let locked_only = SamplerConfig { leg_hz: None, ..SamplerConfig::fast() };
     let smoothed = SamplerConfig { leg_hz: Some(5.0), ..SamplerConfig::fast() };
     let (mut a, mut b) = (trembling.clone(), trembling.clone());
-    lock_feet_rows(&mut a, &locked_only);
-    lock_feet_rows(&mut b, &smoothed);
-    let legs: Vec<usize> = ["lThigh", "lShin", "lFoot", "rThigh", "rShin", "rFoot"]
-        .iter()
-        .flat_map(|n| rot_offset(index_of(n).unwrap())..rot_offset(index_of(n).unwrap()) + 6)
-        .collect();
+    lock_feet_and_smooth_legs(&mut a, &locked_only);
+    lock_feet_and_smooth_legs(&mut b, &smoothed);
+    let legs: Vec<usize> = LEG_JOINTS.iter().flat_map(|n| rot_offset(index_of(n).unwrap())..rot_offset(index_of(n).unwrap()) + 6).collect();
     assert_only_smoothed(&a, &b, &legs, 0.5, "the legs' low-pass");
 }
 

@@ -98,8 +98,13 @@ impl DetailRequest {
             [("root_path_hz", self.root_path_hz), ("rotation_hz", self.rotation_hz), ("trunk_hz", self.trunk_hz), ("leg_hz", self.leg_hz)]
         {
             if let Some(hz) = value {
-                if !(hz.is_finite() && hz >= 0.0) {
-                    return bad(setting, format!("must be a frequency >= 0 (0: off), got {hz}"));
+                // The low-passes run at the model rate: at or past its Nyquist they do nothing.
+                let nyquist = MODEL_FPS / 2.0;
+                if !(hz.is_finite() && (0.0..nyquist).contains(&hz)) {
+                    return bad(
+                        setting,
+                        format!("must be a frequency in [0, {nyquist}) Hz (0: off; the model runs at {MODEL_FPS} fps), got {hz}"),
+                    );
                 }
             }
         }

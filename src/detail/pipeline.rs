@@ -392,7 +392,7 @@ fn detail_checked(prior: &Prior, shot: &Shot, opts: &DetailOptions, progress: &m
     let sampling_s = sampling.elapsed().as_secs_f64();
 
     if lock_whole_shot {
-        refine::lock_feet_rows(&mut out, &opts.sampler);
+        refine::lock_feet_and_smooth_legs(&mut out, &opts.sampler);
     }
     let mut model_rate = features::from_features(&out, MODEL_FPS, origin);
     for r in &mut model_rate.root {

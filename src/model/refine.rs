@@ -20,7 +20,7 @@ pub use crate::model::window::{carry_weight, joint_dims, tolerance_row, MethodPa
 use crate::model::{Cancelled, Denoiser, Prior};
 use crate::motion::features::{self, Normalizer, FEATURE_DIM, MODEL_FPS, ROOT_DIMS};
 use crate::motion::kinematics::{mat_to_6d, sixd_to_mat};
-use crate::motion::skeleton::{index_of, NUM_JOINTS};
+use crate::motion::skeleton::{index_of, LEG_JOINTS, NUM_JOINTS};
 use crate::motion::{contact, filter};
 
 pub use crate::model::method::SamplerKind;
@@ -127,7 +127,8 @@ pub const ROOT_PATH_HZ: f64 = 2.0;
 /// 8 Hz took Jitter 244 → 215 and 6 Hz → 191, FootSkate, KE and PS-FD unchanged, joint speed
 /// 0.95 → 0.94 / 0.93 × real; on all 100 bench clips 6 Hz left joint speed at 0.896 × real,
 /// under the 0.9 the motion should keep, so 8 Hz. Run after the foot lock it would undo some
-/// of the pinning (6 Hz: FootSkate 0.21 → 0.23), so it runs before.
+/// of the pinning (6 Hz: FootSkate 0.21 → 0.23), so it runs before; only the legs are
+/// low-passed again after the lock ([`LEG_HZ`]), with a longer ease to give the pinning back.
 pub const ROTATION_HZ: f64 = 8.0;
 
 /// Default cut-off of the trunk's low-pass: the root's height and the hips' world rotation.
@@ -135,8 +136,8 @@ pub const ROTATION_HZ: f64 = 8.0;
 /// jerk was still 1.5× real's (30 held-out clips, `examples/jitter_probe.rs`). Neither moves the
 /// joints in the hip's frame, so joint speed and pose-speed FD stay as they were. On 30 held-out
 /// bench clips (README, Results): height alone at 3 / 4 / 5 Hz took Jitter 197 → 185 / 186 / 187,
-/// the hips' rotation as well at 6 / 4 / 3 / 2 Hz → 175 / 170 / 168 / 166, FootSkate 0.145 →
-/// 0.145–0.149, joint speed 0.954 → 0.949–0.955. Below 4 Hz the gain is small; at 4 Hz the
+/// the hips' rotation as well at 6 / 4 / 3 / 2 Hz → 175 / 170 / 168 / 166, with FootSkate 0.145
+/// → 0.145–0.149 and joint speed 0.954 → 0.949–0.954 on those four. Below 4 Hz the gain is small; at 4 Hz the
 /// filter moves the real clips' hips by 0.8° rms and their height by 0.2 cm rms (the probe's
 /// section on real clips).
 pub const TRUNK_HZ: f64 = 4.0;
@@ -428,7 +429,7 @@ pub fn sample_window(
     };
     // Smoothed before the exact constraints, so imposed keys and carried frames stay exact.
     let out = low_pass(&out, problem.valid, sampler)?;
-    let out = if sampler.foot_lock { lock_feet(norm, &out, problem.valid, sampler)? } else { out };
+    let out = if sampler.foot_lock { lock_feet_in_window(norm, &out, problem.valid, sampler)? } else { out };
     let out = constrain(out)?;
     let mut rows = raw(norm, &out)?;
     rows.truncate(problem.valid * FEATURE_DIM);
@@ -469,28 +470,26 @@ pub fn low_pass_rows(rows: &mut [f32], sampler: &SamplerConfig) {
     }
 }
 
-/// [`lock_feet_rows`] on the first `valid` frames of the normalised window `x` [1, frames, dim].
-fn lock_feet(norm: &Normalizer, x: &Tensor, valid: usize, sampler: &SamplerConfig) -> Result<Tensor> {
+/// [`lock_feet_and_smooth_legs`] on the first `valid` frames of the normalised window `x`
+/// [1, frames, dim].
+fn lock_feet_in_window(norm: &Normalizer, x: &Tensor, valid: usize, sampler: &SamplerConfig) -> Result<Tensor> {
     let frames = x.dim(1)?;
     let mut rows = raw(norm, x)?;
-    lock_feet_rows(&mut rows[..valid * FEATURE_DIM], sampler);
+    lock_feet_and_smooth_legs(&mut rows[..valid * FEATURE_DIM], sampler);
     to_tensor(&normalized(norm, &rows), 1, frames)
 }
 
 /// The foot lock on raw feature rows [frames × FEATURE_DIM] at the model rate:
 /// [`contact::lock_feet`], then the legs' rotations low-passed at `leg_hz`. As with
 /// [`low_pass_rows`], 6D values are left for the caller to re-orthonormalise.
-pub fn lock_feet_rows(rows: &mut [f32], sampler: &SamplerConfig) {
+pub fn lock_feet_and_smooth_legs(rows: &mut [f32], sampler: &SamplerConfig) {
     // The lock is translation-invariant, so the rows' own origin serves.
     let mut motion = features::from_features(rows, MODEL_FPS, [0.0, 0.0]);
     contact::lock_feet(&mut motion);
     rows.copy_from_slice(&features::to_features(&motion, Some([0.0, 0.0])).0);
     if let Some(hz) = sampler.leg_hz {
-        let legs: Vec<usize> = ["lThigh", "lShin", "lFoot", "rThigh", "rShin", "rFoot"]
-            .iter()
-            .map(|name| features::rot_offset(index_of(name).expect("a canonical joint")))
-            .flat_map(|o| o..o + 6)
-            .collect();
+        let legs: Vec<usize> =
+            LEG_JOINTS.iter().map(|name| features::rot_offset(index_of(name).expect("a canonical joint"))).flat_map(|o| o..o + 6).collect();
         filter::low_pass(rows, FEATURE_DIM, &legs, hz, MODEL_FPS);
     }
 }

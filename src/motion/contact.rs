@@ -5,9 +5,9 @@
 //! [`MIN_CONTACT_S`] of such frames, slower than [`LOCK_SPEED_MS`] (a swinging foot skimming the
 //! floor is not a contact), is pinned: the ankle's horizontal position is held at the run's mean,
 //! by two-bone IK on thigh and shin that keeps the foot's world rotation, eased in and out over
-//! [`EASE_S`]. Runs less than [`MERGE_GAP_S`] apart are one plant. Where the foot is not on
-//! the floor (the eases, the gaps inside a plant) the pins' horizontal corrections are
-//! low-passed at [`PIN_SMOOTH_HZ`] before the IK, so no pin starts or ends with a jolt. Heights
+//! [`EASE_S`]. Runs less than [`MERGE_GAP_S`] apart are one plant. Inside a plant the pin is
+//! exact; in the eases the pins' horizontal corrections are low-passed at [`PIN_SMOOTH_HZ`]
+//! before the IK, so no pin starts or ends with a jolt. Heights
 //! are left alone here; [`lift_feet_to_floor`] is the ground fix's leg IK.
 
 use std::ops::Range;
@@ -41,8 +41,8 @@ pub const EASE_S: f64 = 0.4;
 /// through real steps: in samples/walk both legs trailed behind the hips for a few frames.
 pub const MERGE_GAP_S: f64 = 0.15;
 /// Cut-off (Hz) of the zero-phase low-pass on each foot's pin correction (the horizontal move
-/// from where the sampler put the ankle to where the pin holds it) off the floor; on contact
-/// frames inside a plant the correction stays exact. Unfiltered, a pin's linear ease started
+/// from where the sampler put the ankle to where the pin holds it) in the eases; inside a plant
+/// the correction stays exact. Unfiltered, a pin's linear ease started
 /// and stopped its correction with a kink, and two pins whose eases overlap handed over with a
 /// step: after the other low-passes, the lock took the shins' and feet's jerk to 2.1–2.4× real's
 /// (`examples/jitter_probe.rs`). On 30 held-out bench clips at `detail`'s default tolerances
@@ -50,7 +50,10 @@ pub const MERGE_GAP_S: f64 = 0.15;
 /// / 145 / 142 / 137, PS-FD 1.14 → 1.06 / 1.01 / 1.00 / 0.98 / 0.98, FootSkate 0.142 → 0.143 /
 /// 0.141 / 0.146 / 0.160 / 0.185 and joint speed 0.918 → 0.920 / 0.916 / 0.910 / 0.897 / 0.871
 /// × real: 6 Hz is the lowest cut-off that costs neither. Kept exact on contact frames, 6 Hz
-/// gave Jitter 148, PS-FD 1.02, FootSkate 0.137, speed 0.918.
+/// gave Jitter 148, PS-FD 1.02, FootSkate 0.137, speed 0.918; exact on the gaps joined into a
+/// plant as well (a foot that flickers up inside a plant swayed 6 cm with them filtered), the
+/// same to three figures (with this session's 0.4 s ease and legs' low-pass: FootSkate 0.0963
+/// against 0.0960, the rest equal).
 pub const PIN_SMOOTH_HZ: f64 = 6.0;
 
 /// Pins both feet through their contacts; returns how many foot-frames were moved.
@@ -102,12 +105,13 @@ pub fn lock_feet(m: &mut CanonicalMotion) -> usize {
             .collect();
         let exact = correction.clone();
         filter::low_pass(&mut correction, 2, &[0, 1], PIN_SMOOTH_HZ, m.fps);
-        // Where the foot touches the floor inside a plant, the pin is exact.
-        for g in (0..n).filter(|&g| contact[g] && pin[g].0 >= 1.0) {
+        // Inside a plant (its contacts and the gaps joined into it) the pin is exact.
+        for g in (0..n).filter(|&g| pin[g].0 >= 1.0) {
             correction[2 * g..2 * g + 2].copy_from_slice(&exact[2 * g..2 * g + 2]);
         }
         for (g, c) in correction.chunks(2).enumerate() {
-            // Frames no pin reaches stay as sampled (the filter leaves them within a hair of 0).
+            // The smoothed correction spills a little past the eases; where it is under 0.01 cm
+            // and no pin reaches, the frame stays as sampled.
             if pin[g].0 <= 0.0 && c[0].abs().max(c[1].abs()) < 0.01 {
                 continue;
             }

@@ -55,6 +55,8 @@ pub const CANONICAL: [CanonicalJoint; NUM_JOINTS] = [
 
 /// Joints a blocking pose usually specifies ("root, shoulders, elbows, hips, knees").
 pub const IMPORTANT_JOINTS: [&str; 9] = ["hip", "lShldr", "rShldr", "lForeArm", "rForeArm", "lThigh", "rThigh", "lShin", "rShin"];
+/// Thigh, shin and foot of each side: the joints the foot lock's IK moves.
+pub const LEG_JOINTS: [&str; 6] = ["lThigh", "lShin", "lFoot", "rThigh", "rShin", "rFoot"];
 
 /// Joints a rig may lack; the canonical joint then stays at its rest rotation: collars, the head
 /// (the neck's End Site ends the chain) and the chest (a single spine joint plays the abdomen).

@@ -4,7 +4,8 @@
 //! [`crate::motion::retarget`]), with the manifest's per-folder facts (true frame rate, bind pose, frames
 //! to drop). Takes are resampled to [`MODEL_FPS`] and cut into overlapping [`WINDOW`]-frame
 //! windows; takes shorter than a window are padded and masked. R's training condition follows
-//! Goel et al.: 2-10 real full-pose keys, each moved by up to ±0.25 s, linearly interpolated.
+//! Goel et al.: 2-10 real keys, each moved by up to ±0.25 s, linearly interpolated; full poses,
+//! or with `--partial-keys` some posed as a blocking poses them ([`random_key_condition`]).
 
 use std::collections::BTreeMap;
 use std::hash::{Hash, Hasher};
@@ -220,8 +221,8 @@ pub struct MocapDataset {
     pub train_windows: Vec<(usize, usize, usize)>,
     pub test_windows: Vec<(usize, usize, usize)>,
     pub normalizer: Normalizer,
-    /// Share of training keys posed partially ([`random_key_condition`]); 0 until a trainer
-    /// sets it.
+    /// Share of training keys posed partially ([`random_key_condition`]), in [0, 1]; 0 until a
+    /// trainer sets it.
     pub partial_keys: f64,
 }
 

@@ -21,7 +21,7 @@ use crate::watch::job::JobError;
 pub const LOCK_FILE: &str = ".unblock-watch.lock";
 
 /// Version of what the content hash covers; bump it when that changes.
-const HASH_SCHEME: &str = "unblock-watch-hash-1";
+const HASH_SCHEME: &str = "unblock-watch-hash-2";
 
 /// The hash recorded in a report's `content_hash`: 128-bit FNV-1a over this build
 /// ([`crate::TOOL_VERSION`]), the BVH bytes, the sidecar bytes (or their absence), the model

@@ -184,9 +184,9 @@ pub fn make_cases(clips: &[Vec<f32>], seed: u64) -> Vec<Case> {
 
 /// Writes a case's blocking as `dir/name.bvh` on the canonical template rig at the model rate
 /// (stepped keys), and `dir/name.toml` beside it listing the keys, their posed joints, the
-/// uniform tolerance `c` and (if given) the seed, so `unblock detail dir/name.bvh` re-runs it.
-/// Returns the BVH path.
-pub fn write_case(case: &Case, dir: &Path, name: &str, tolerance: f32, seed: Option<u64>) -> Result<PathBuf> {
+/// tolerances and (if given) the seed, so `unblock detail dir/name.bvh` re-runs it. Returns the
+/// BVH path.
+pub fn write_case(case: &Case, dir: &Path, name: &str, tolerance: impl Into<KeyTolerance>, seed: Option<u64>) -> Result<PathBuf> {
     std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     let template = skeleton::template_bvh(1, MODEL_FPS);
     let bvh_path = dir.join(format!("{name}.bvh"));
@@ -204,7 +204,11 @@ pub fn write_case(case: &Case, dir: &Path, name: &str, tolerance: f32, seed: Opt
     if let Some(s) = seed {
         toml.push_str(&format!("seed = {s}\n"));
     }
-    toml.push_str(&format!("\n[tolerance]\nposed = {tolerance:?}\nunposed = {tolerance:?}\n"));
+    let (posed, unposed) = match tolerance.into() {
+        KeyTolerance::Uniform(c) => (c, c),
+        KeyTolerance::PosedUnposed { posed, unposed } => (posed, unposed),
+    };
+    toml.push_str(&format!("\n[tolerance]\nposed = {posed:?}\nunposed = {unposed:?}\n"));
     for k in &case.keys {
         let posed: Vec<String> = (0..NUM_JOINTS).filter(|&j| k.posed[j]).map(|j| format!("\"{}\"", CANONICAL[j].name)).collect();
         toml.push_str(&format!(

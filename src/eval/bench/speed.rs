@@ -9,7 +9,7 @@ use std::time::Instant;
 use anyhow::Result;
 use serde::{Deserialize, Serialize};
 
-use super::cases::{make_cases, write_case};
+use super::cases::{make_cases, write_case, KeyTolerance};
 use super::clips::real_clips;
 use crate::detail::{self, DetailOptions, Shot};
 use crate::model::refine::SamplerSummary;
@@ -157,7 +157,7 @@ pub fn speed_markdown(model_dir: &Path, cache: &Path, data: Option<&Path>) -> Re
     let clips = real_clips(data, cache, 1, 0)?;
     let case = make_cases(&clips.windows(), 0).remove(0);
     let dir = std::env::temp_dir().join(format!("unblock-speed-{}", std::process::id()));
-    let shot = write_case(&case, &dir, "speed_case", 0.85, Some(0))?;
+    let shot = write_case(&case, &dir, "speed_case", KeyTolerance::DETAIL_DEFAULTS, Some(0))?;
     let report = speed_bench(&prior, &shot, 15)?;
     let _ = std::fs::remove_dir_all(&dir);
     let mut md = String::new();

@@ -15,7 +15,7 @@ use std::path::{Path, PathBuf};
 use anyhow::{bail, Context, Result};
 use serde::{Deserialize, Serialize};
 
-use super::cases::{make_cases, write_case, MAX_KEYS, MAX_KEY_SHIFT, MIN_KEYS, MIN_KEY_GAP};
+use super::cases::{make_cases, write_case, KeyTolerance, MAX_KEYS, MAX_KEY_SHIFT, MIN_KEYS, MIN_KEY_GAP};
 use super::clips::{folder_clips, pick, short_pick_warning, split_clips, Clip, ClipGroup};
 use super::evaluate::{
     check_inputs, embed_windows, evaluate, mean_scores, par_map, pose_speed_fd, summarize, EvalConfig, Generator, RealSet, RowRun,
@@ -188,10 +188,11 @@ fn table1(opts: &BenchOptions, prior: &Prior, encoder: &MotionEncoder, clips: &[
     let methods = select_methods(table_methods(), opts.methods.as_deref())?;
     let windows: Vec<Vec<f32>> = clips.iter().map(|c| c.window.clone()).collect();
     let cases = make_cases(&windows, opts.seed);
-    // Every case as BVH + sidecar, so any row's input can be opened and re-run with `unblock detail`.
+    // Every case as BVH + sidecar, so any row's input can be opened and re-run with `unblock
+    // detail`; the sidecar gives the defaults row's tolerances, the row the targets are judged on.
     let cases_dir = cases_dir(&opts.out_stem);
     for (i, case) in cases.iter().enumerate() {
-        write_case(case, &cases_dir, &format!("case_{i:03}"), 0.5, Some(opts.seed + i as u64))?;
+        write_case(case, &cases_dir, &format!("case_{i:03}"), KeyTolerance::DETAIL_DEFAULTS, Some(opts.seed + i as u64))?;
     }
     let mut configs: Vec<EvalConfig> = methods.iter().map(|(l, m, c)| EvalConfig::model(l.clone(), *m, *c, opts.sampler)).collect();
     configs.extend(Interpolation::ALL.map(EvalConfig::keys));
