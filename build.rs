@@ -12,7 +12,9 @@ fn git(args: &[&str]) -> Option<String> {
 
 fn main() {
     let commit = git(&["rev-parse", "--short=12", "HEAD"]).filter(|s| !s.is_empty());
-    let dirty = git(&["status", "--porcelain", "--untracked-files=no"]).is_some_and(|s| !s.is_empty());
+    // No optional locks: a plain `git status` refreshes .git/index, and a rewritten index would
+    // make the next build compile everything again.
+    let dirty = git(&["--no-optional-locks", "status", "--porcelain", "--untracked-files=no"]).is_some_and(|s| !s.is_empty());
     let version = match commit {
         Some(c) if dirty => format!("{c}-dirty"),
         Some(c) => c,
@@ -22,7 +24,7 @@ fn main() {
     println!("cargo:rerun-if-changed=build.rs");
     // A new commit moves HEAD or the branch it names, an edit to the sources can make the build
     // dirty; outside a git checkout there is nothing to watch.
-    for path in [".git/HEAD", ".git/refs/heads", ".git/packed-refs", ".git/index", "src", "Cargo.toml"] {
+    for path in [".git/HEAD", ".git/refs/heads", ".git/packed-refs", "src", "Cargo.toml"] {
         if Path::new(path).exists() {
             println!("cargo:rerun-if-changed={path}");
         }

@@ -1,9 +1,9 @@
 //! Where the sampler's jitter sits: jerk by distance to the nearest key, by frequency band and by
 //! joint, and each joint's speed in the hip's frame (what every smoothing costs), for the real
 //! clips and for refine at `unblock detail`'s default tolerances with every cleanup stage,
-//! without the foot lock, and as sampled (no cleanup); then what each of the sampler's low-passes does to the real clips themselves
-//! (how far it moves them, how much of their jerk it takes: a filter that moves real motion is
-//! removing detail, not error). A diagnostic for choosing cleanup and training changes (README,
+//! without the foot lock, and as sampled (no cleanup); then what each of the sampler's
+//! low-passes does to the real clips themselves (how far it moves them, how much of their jerk
+//! it takes: a filter that moves real motion is removing detail, not error). A diagnostic for choosing cleanup and training changes (README,
 //! Results); Table 1 (`unblock bench`) stays the measure of record.
 //! Run: `cargo run --release --example jitter_probe -- [CLIPS, default 30] [dance/martial |
 //! locomotion | other] [MODEL_DIR]`.
@@ -16,8 +16,8 @@ use unblock::eval::bench::{defaults_label, make_cases, real_clips, ClipGroup, Ke
 use unblock::model::refine::{self, MethodParams, SamplerConfig};
 use unblock::model::Prior;
 use unblock::motion::features::{self, MODEL_FPS};
-use unblock::motion::kinematics::{mat_mul, norm, sub, transpose};
-use unblock::motion::metrics::{hip_frame_positions, jitter, joint_jerk};
+use unblock::motion::kinematics::{mat_mul, norm, rotation_angle_deg, sub, transpose};
+use unblock::motion::metrics::{jitter, joint_jerk, local_joint_speeds};
 use unblock::motion::skeleton::{CANONICAL, NUM_JOINTS};
 
 /// Distance bins to the nearest authored key: 0, 1, 2, 3, 4 and 5+ frames.
@@ -40,11 +40,8 @@ struct Tally {
 impl Tally {
     fn add(&mut self, rows: &[f32], keys: &[usize]) {
         let motion = features::from_features(rows, MODEL_FPS, [0.0, 0.0]);
-        let local = hip_frame_positions(&motion);
-        for w in local.windows(2) {
-            for (j, (a, b)) in w[0].iter().zip(&w[1]).enumerate() {
-                self.speed_by_joint[j + 1] += norm(sub(*b, *a)) * MODEL_FPS / (local.len() - 1) as f64;
-            }
+        for (j, speed) in local_joint_speeds(&motion).iter().enumerate() {
+            self.speed_by_joint[j + 1] += speed;
         }
         let jerk = joint_jerk(&motion);
         for (f, joints) in jerk.iter().enumerate() {
@@ -177,7 +174,7 @@ fn main() -> anyhow::Result<()> {
                 moved[0].add(((a[0] - b[0]).powi(2) + (a[2] - b[2]).powi(2)).sqrt());
                 moved[1].add((a[1] - b[1]).abs());
                 let turn = mat_mul(&transpose(&real.rot[f][0]), &filtered.rot[f][0]);
-                moved[2].add((((turn[0][0] + turn[1][1] + turn[2][2] - 1.0) / 2.0).clamp(-1.0, 1.0)).acos().to_degrees());
+                moved[2].add(rotation_angle_deg(&turn));
                 let (pa, pb) = (real.world(f).1, filtered.world(f).1);
                 (0..NUM_JOINTS).for_each(|j| moved[3].add(norm(sub(pa[j], pb[j]))));
             }

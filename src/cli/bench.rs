@@ -7,11 +7,13 @@ use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
 use anyhow::Result;
+use unblock::detail::DetailRequest;
 use unblock::eval::bench::{self, BenchProgress, ProbeOptions, PROBE_TIMESTEPS};
 use unblock::model::method::SamplerKind;
-use unblock::model::refine::{low_pass_cutoff, SamplerConfig, LEG_HZ, ROOT_PATH_HZ, ROTATION_HZ, TRUNK_HZ};
+use unblock::model::refine::SamplerConfig;
 use unblock::model::Progress;
 
+use crate::cli::detail::CleanupArgs;
 use crate::cli::progress::Bar;
 
 /// The paper's Table 1 on synthetic blocking from held-out mocap (or --ablations, --speed, --denoiser).
@@ -34,23 +36,8 @@ pub struct BenchArgs {
     pub out: Option<PathBuf>,
     #[arg(long, value_enum, default_value = "ddim")]
     pub sampler: SamplerKind,
-    /// Low-pass cut-off of the root's horizontal path in Hz (0: as sampled; default 2).
-    #[arg(long)]
-    pub root_path_hz: Option<f64>,
-    /// Low-pass cut-off of the joint rotations in Hz (0: as sampled; default 8).
-    #[arg(long)]
-    pub rotation_hz: Option<f64>,
-    /// Low-pass cut-off of the trunk (root height, hips' rotation) in Hz (0: as the rotation
-    /// low-pass left it; default 4).
-    #[arg(long)]
-    pub trunk_hz: Option<f64>,
-    /// Low-pass cut-off of the legs' rotations after the foot lock in Hz (0: as the lock's IK
-    /// left them; default 5).
-    #[arg(long)]
-    pub leg_hz: Option<f64>,
-    /// Leave the feet where the model put them (no pinning of floor contacts).
-    #[arg(long)]
-    pub no_foot_lock: bool,
+    #[command(flatten)]
+    pub cleanup: CleanupArgs,
     /// Run the ablations (refinement interval, anchored vs running, fast vs 1000-step) instead.
     #[arg(long, conflicts_with_all = ["speed", "denoiser"])]
     pub ablations: bool,
@@ -93,6 +80,13 @@ impl BenchArgs {
         self.out.clone().unwrap_or_else(|| Path::new("bench").join(mode))
     }
 
+    /// The `--sampler` family's defaults under the cleanup flags.
+    fn sampler(&self) -> SamplerConfig {
+        let mut sampler = SamplerConfig::of_kind(self.sampler);
+        self.cleanup.over(DetailRequest::default()).apply_cleanup(&mut sampler);
+        sampler
+    }
+
     fn options(&self, progress: BenchProgress) -> bench::BenchOptions {
         bench::BenchOptions {
             data: self.data.clone(),
@@ -100,14 +94,7 @@ impl BenchArgs {
             clips: self.clips,
             methods: self.methods.clone(),
             seed: self.seed,
-            sampler: SamplerConfig {
-                root_path_hz: low_pass_cutoff(self.root_path_hz.unwrap_or(ROOT_PATH_HZ)),
-                rotation_hz: low_pass_cutoff(self.rotation_hz.unwrap_or(ROTATION_HZ)),
-                trunk_hz: low_pass_cutoff(self.trunk_hz.unwrap_or(TRUNK_HZ)),
-                foot_lock: !self.no_foot_lock,
-                leg_hz: low_pass_cutoff(self.leg_hz.unwrap_or(LEG_HZ)),
-                ..SamplerConfig::of_kind(self.sampler)
-            },
+            sampler: self.sampler(),
             model_dir: self.model.clone(),
             encoder_dir: self.encoder.clone(),
             out_stem: self.out_stem(),

@@ -56,6 +56,19 @@ pub struct DetailArgs {
     /// sidecar's, else the file's stepped keys, else auto for a dense file).
     #[arg(long)]
     pub keys: Option<KeySpec>,
+    #[command(flatten)]
+    pub cleanup: CleanupArgs,
+    /// Output frame rate (default: the input's, or 30 for a key export below 10 fps).
+    #[arg(long)]
+    pub fps: Option<f64>,
+    /// Model folder (default: $UNBLOCK_MODEL, else the model built into the binary).
+    #[arg(long)]
+    pub model: Option<PathBuf>,
+}
+
+/// The cleanup stages' flags, shared by `detail` and `bench`.
+#[derive(clap::Args)]
+pub struct CleanupArgs {
     /// Leave the feet where the model put them (no pinning of floor contacts).
     #[arg(long)]
     pub no_foot_lock: bool,
@@ -73,17 +86,25 @@ pub struct DetailArgs {
     /// left them; default 5).
     #[arg(long)]
     pub leg_hz: Option<f64>,
-    /// Output frame rate (default: the input's, or 30 for a key export below 10 fps).
-    #[arg(long)]
-    pub fps: Option<f64>,
-    /// Model folder (default: $UNBLOCK_MODEL, else the model built into the binary).
-    #[arg(long)]
-    pub model: Option<PathBuf>,
+}
+
+impl CleanupArgs {
+    /// `request` with these flags' settings.
+    pub fn over(&self, request: DetailRequest) -> DetailRequest {
+        DetailRequest {
+            no_foot_lock: self.no_foot_lock,
+            root_path_hz: self.root_path_hz,
+            rotation_hz: self.rotation_hz,
+            trunk_hz: self.trunk_hz,
+            leg_hz: self.leg_hz,
+            ..request
+        }
+    }
 }
 
 impl DetailArgs {
     fn request(&self) -> DetailRequest {
-        DetailRequest {
+        self.cleanup.over(DetailRequest {
             method: self.method,
             tolerance: self.tolerance,
             seed: self.seed,
@@ -95,12 +116,8 @@ impl DetailArgs {
             softmask_width: self.width,
             no_ground_fix: self.no_ground_fix,
             fps: self.fps,
-            root_path_hz: self.root_path_hz,
-            rotation_hz: self.rotation_hz,
-            trunk_hz: self.trunk_hz,
-            no_foot_lock: self.no_foot_lock,
-            leg_hz: self.leg_hz,
-        }
+            ..DetailRequest::default()
+        })
     }
 }
 

@@ -117,6 +117,22 @@ impl DetailRequest {
         }
         Ok(())
     }
+
+    /// The request's cleanup settings over `sampler`'s: the foot lock, and each low-pass cut-off
+    /// it names (0: off).
+    pub fn apply_cleanup(&self, sampler: &mut SamplerConfig) {
+        sampler.foot_lock = !self.no_foot_lock;
+        for (hz, cutoff) in [
+            (self.root_path_hz, &mut sampler.root_path_hz),
+            (self.rotation_hz, &mut sampler.rotation_hz),
+            (self.trunk_hz, &mut sampler.trunk_hz),
+            (self.leg_hz, &mut sampler.leg_hz),
+        ] {
+            if let Some(hz) = hz {
+                *cutoff = low_pass_cutoff(hz);
+            }
+        }
+    }
 }
 
 impl DetailOptions {
@@ -132,19 +148,7 @@ impl DetailOptions {
         sampler.steps = request.steps.or(sidecar_sampler.map(|s| s.steps)).unwrap_or(sampler.steps);
         sampler.refine_every = request.refine_every.or(sidecar_sampler.map(|s| s.refine_every)).unwrap_or(sampler.refine_every);
         sampler.ground_fix = !request.no_ground_fix;
-        sampler.foot_lock = !request.no_foot_lock;
-        if let Some(hz) = request.root_path_hz {
-            sampler.root_path_hz = low_pass_cutoff(hz);
-        }
-        if let Some(hz) = request.rotation_hz {
-            sampler.rotation_hz = low_pass_cutoff(hz);
-        }
-        if let Some(hz) = request.trunk_hz {
-            sampler.trunk_hz = low_pass_cutoff(hz);
-        }
-        if let Some(hz) = request.leg_hz {
-            sampler.leg_hz = low_pass_cutoff(hz);
-        }
+        request.apply_cleanup(&mut sampler);
         let width_s = request.softmask_width.unwrap_or(side.sampler.softmask_width);
         let method = match method {
             Method::Refine => MethodParams::Refine { running: request.running },

@@ -137,9 +137,9 @@ pub const ROTATION_HZ: f64 = 8.0;
 /// joints in the hip's frame, so joint speed and pose-speed FD stay as they were. On 30 held-out
 /// bench clips (README, Results): height alone at 3 / 4 / 5 Hz took Jitter 197 → 185 / 186 / 187,
 /// the hips' rotation as well at 6 / 4 / 3 / 2 Hz → 175 / 170 / 168 / 166, with FootSkate 0.145
-/// → 0.145–0.149 and joint speed 0.954 → 0.949–0.954 on those four. Below 4 Hz the gain is small; at 4 Hz the
-/// filter moves the real clips' hips by 0.8° rms and their height by 0.2 cm rms (the probe's
-/// section on real clips).
+/// → 0.145–0.149 and joint speed 0.954 → 0.949–0.954 on those four. Below 4 Hz the gain is
+/// small; at 4 Hz the filter moves the real clips' hips by 0.8° rms and their height by 0.2 cm
+/// rms (the probe's section on real clips).
 pub const TRUNK_HZ: f64 = 4.0;
 
 /// Default cut-off of the legs' low-pass after the foot lock. The lock's two-bone IK makes the
@@ -175,17 +175,7 @@ impl SamplerConfig {
     }
     /// The paper's sampler: 1000 DDPM steps, refinement every 100.
     pub fn paper() -> SamplerConfig {
-        SamplerConfig {
-            kind: SamplerKind::Ddpm,
-            steps: 1000,
-            refine_every: 100,
-            ground_fix: true,
-            root_path_hz: Some(ROOT_PATH_HZ),
-            rotation_hz: Some(ROTATION_HZ),
-            trunk_hz: Some(TRUNK_HZ),
-            foot_lock: true,
-            leg_hz: Some(LEG_HZ),
-        }
+        SamplerConfig { kind: SamplerKind::Ddpm, steps: 1000, refine_every: 100, ..SamplerConfig::fast() }
     }
     /// The defaults of a sampler family.
     pub fn of_kind(kind: SamplerKind) -> SamplerConfig {
@@ -488,8 +478,7 @@ pub fn lock_feet_and_smooth_legs(rows: &mut [f32], sampler: &SamplerConfig) {
     contact::lock_feet(&mut motion);
     rows.copy_from_slice(&features::to_features(&motion, Some([0.0, 0.0])).0);
     if let Some(hz) = sampler.leg_hz {
-        let legs: Vec<usize> =
-            LEG_JOINTS.iter().map(|name| features::rot_offset(index_of(name).expect("a canonical joint"))).flat_map(|o| o..o + 6).collect();
+        let legs: Vec<usize> = LEG_JOINTS.iter().map(|name| index_of(name).expect("a canonical joint")).flat_map(joint_dims).collect();
         filter::low_pass(rows, FEATURE_DIM, &legs, hz, MODEL_FPS);
     }
 }

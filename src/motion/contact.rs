@@ -7,8 +7,8 @@
 //! by two-bone IK on thigh and shin that keeps the foot's world rotation, eased in and out over
 //! [`EASE_S`]. Runs less than [`MERGE_GAP_S`] apart are one plant. Inside a plant the pin is
 //! exact; in the eases the pins' horizontal corrections are low-passed at [`PIN_SMOOTH_HZ`]
-//! before the IK, so no pin starts or ends with a jolt. Heights
-//! are left alone here; [`lift_feet_to_floor`] is the ground fix's leg IK.
+//! before the IK, so no pin starts or ends with a jolt. Heights are left alone here;
+//! [`lift_feet_to_floor`] is the ground fix's leg IK.
 
 use std::ops::Range;
 
@@ -42,9 +42,8 @@ pub const EASE_S: f64 = 0.4;
 pub const MERGE_GAP_S: f64 = 0.15;
 /// Cut-off (Hz) of the zero-phase low-pass on each foot's pin correction (the horizontal move
 /// from where the sampler put the ankle to where the pin holds it) in the eases; inside a plant
-/// the correction stays exact. Unfiltered, a pin's linear ease started
-/// and stopped its correction with a kink, and two pins whose eases overlap handed over with a
-/// step: after the other low-passes, the lock took the shins' and feet's jerk to 2.1–2.4× real's
+/// the correction stays exact. Unfiltered, a pin's linear ease started and stopped its
+/// correction with a kink, and two pins whose eases overlap handed over with a step: after the other low-passes, the lock took the shins' and feet's jerk to 2.1–2.4× real's
 /// (`examples/jitter_probe.rs`). On 30 held-out bench clips at `detail`'s default tolerances
 /// (README, Results), filtering every frame at 8 / 6 / 5 / 4 / 3 Hz took Jitter 162 → 159 / 149
 /// / 145 / 142 / 137, PS-FD 1.14 → 1.06 / 1.01 / 1.00 / 0.98 / 0.98, FootSkate 0.142 → 0.143 /

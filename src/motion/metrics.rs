@@ -294,17 +294,23 @@ pub fn hip_frame_positions(m: &CanonicalMotion) -> Vec<Vec<Vec3>> {
 /// `|| q(f+1) − q(f) || · fps` with `q` from [`hip_frame_positions`]. 0 for clips under 2 frames.
 /// Over-smoothed motion scores below real motion; jittery motion above.
 pub fn local_joint_speed(m: &CanonicalMotion) -> f64 {
+    local_joint_speeds(m).iter().sum::<f64>() / (NUM_JOINTS - 1) as f64
+}
+
+/// Each non-hip joint's mean speed in the hip's frame, m/s (index j − 1 for joint j): the terms
+/// [`local_joint_speed`] averages. All 0 for clips under 2 frames.
+pub fn local_joint_speeds(m: &CanonicalMotion) -> [f64; NUM_JOINTS - 1] {
     let q = hip_frame_positions(m);
+    let mut speeds = [0.0; NUM_JOINTS - 1];
     if q.len() < 2 {
-        return 0.0;
+        return speeds;
     }
-    let mut sum = 0.0;
     for w in q.windows(2) {
-        for (a, b) in w[0].iter().zip(&w[1]) {
-            sum += crate::motion::kinematics::norm(crate::motion::kinematics::sub(*b, *a));
+        for (s, (a, b)) in speeds.iter_mut().zip(w[0].iter().zip(&w[1])) {
+            *s += crate::motion::kinematics::norm(crate::motion::kinematics::sub(*b, *a));
         }
     }
-    sum * m.fps / ((q.len() - 1) * (NUM_JOINTS - 1)) as f64
+    speeds.map(|s| s * m.fps / (q.len() - 1) as f64)
 }
 
 /// Values per frame of [`pose_speed_features`]: 18 hip-frame positions (3 each) and 18 speeds.
