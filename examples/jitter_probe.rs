@@ -99,7 +99,18 @@ fn main() -> anyhow::Result<()> {
         ("real", None),
         ("default", Some(full)),
         ("no lock", Some(SamplerConfig { foot_lock: false, ..full })),
-        ("sampled", Some(SamplerConfig { root_path_hz: None, rotation_hz: None, trunk_hz: None, foot_lock: false, ..full })),
+        (
+            "sampled",
+            Some(SamplerConfig {
+                root_path_hz: None,
+                rotation_hz: None,
+                trunk_hz: None,
+                key_soften_hz: None,
+                detail_gain: 1.0,
+                foot_lock: false,
+                ..full
+            }),
+        ),
     ];
     let mut tallies = Vec::new();
     for (_, sampler) in &rows {

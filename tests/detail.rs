@@ -821,22 +821,37 @@ fn cli_fps_sets_the_output_rate_and_keys_keep_their_time() {
 #[test]
 fn cleanup_cut_offs_resolve_0_turns_one_off_and_past_nyquist_is_refused() {
     use unblock::detail::{DetailError, DetailRequest};
+    use unblock::model::key_shaping::{DETAIL_GAIN, KEY_SOFTEN_HZ};
     use unblock::model::refine::{LEG_HZ, ROTATION_HZ, TRUNK_HZ};
     let shot = Shot::open(&sample("kick.bvh")).unwrap();
     let resolved = |r: DetailRequest| DetailOptions::resolve(&shot, &r).map(|o| o.sampler);
     let defaults = resolved(DetailRequest::default()).unwrap();
     assert_eq!((defaults.rotation_hz, defaults.trunk_hz, defaults.leg_hz), (Some(ROTATION_HZ), Some(TRUNK_HZ), Some(LEG_HZ)));
-    let set = resolved(DetailRequest { trunk_hz: Some(0.0), leg_hz: Some(3.5), ..DetailRequest::default() }).unwrap();
-    assert_eq!((set.trunk_hz, set.leg_hz, set.rotation_hz), (None, Some(3.5), Some(ROTATION_HZ)));
-    for (setting, request) in [
-        ("leg_hz", DetailRequest { leg_hz: Some(10.0), ..DetailRequest::default() }),
-        ("trunk_hz", DetailRequest { trunk_hz: Some(-1.0), ..DetailRequest::default() }),
-        ("root_path_hz", DetailRequest { root_path_hz: Some(f64::NAN), ..DetailRequest::default() }),
+    assert_eq!((defaults.key_soften_hz, defaults.detail_gain), (Some(KEY_SOFTEN_HZ), DETAIL_GAIN));
+    let set = resolved(DetailRequest {
+        trunk_hz: Some(0.0),
+        leg_hz: Some(3.5),
+        key_soften_hz: Some(0.0),
+        detail_gain: Some(1.0),
+        ..DetailRequest::default()
+    })
+    .unwrap();
+    assert_eq!(
+        (set.trunk_hz, set.leg_hz, set.rotation_hz, set.key_soften_hz, set.detail_gain),
+        (None, Some(3.5), Some(ROTATION_HZ), None, 1.0)
+    );
+    for (setting, request, range) in [
+        ("leg_hz", DetailRequest { leg_hz: Some(10.0), ..DetailRequest::default() }, "[0, 10)"),
+        ("trunk_hz", DetailRequest { trunk_hz: Some(-1.0), ..DetailRequest::default() }, "[0, 10)"),
+        ("root_path_hz", DetailRequest { root_path_hz: Some(f64::NAN), ..DetailRequest::default() }, "[0, 10)"),
+        ("key_soften_hz", DetailRequest { key_soften_hz: Some(12.0), ..DetailRequest::default() }, "[0, 10)"),
+        ("detail_gain", DetailRequest { detail_gain: Some(4.0), ..DetailRequest::default() }, "[0, 3]"),
+        ("detail_gain", DetailRequest { detail_gain: Some(f32::NAN), ..DetailRequest::default() }, "[0, 3]"),
     ] {
         match resolved(request) {
             Err(DetailError::Options { setting: s, message }) => {
                 assert_eq!(s, setting);
-                assert!(message.contains("[0, 10)"), "{message}");
+                assert!(message.contains(range), "{message}");
             }
             other => panic!("{setting}: {other:?}"),
         }

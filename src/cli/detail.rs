@@ -75,7 +75,7 @@ pub struct CleanupArgs {
     /// Low-pass cut-off of the root's horizontal path in Hz (0: as sampled; default 2).
     #[arg(long)]
     pub root_path_hz: Option<f64>,
-    /// Low-pass cut-off of the joint rotations in Hz (0: as sampled; default 8).
+    /// Low-pass cut-off of the joint rotations in Hz (0: as sampled; default 6).
     #[arg(long)]
     pub rotation_hz: Option<f64>,
     /// Low-pass cut-off of the trunk (root height, hips' rotation) in Hz (0: as the rotation
@@ -83,9 +83,17 @@ pub struct CleanupArgs {
     #[arg(long)]
     pub trunk_hz: Option<f64>,
     /// Low-pass cut-off of the legs' rotations after the foot lock in Hz (0: as the lock's IK
-    /// left them; default 5).
+    /// left them; default 4).
     #[arg(long)]
     pub leg_hz: Option<f64>,
+    /// Low-pass cut-off the output is blended towards near each key, against the kink of the
+    /// keys' linear interpolation, in Hz (0: off; default 4).
+    #[arg(long)]
+    pub key_soften_hz: Option<f64>,
+    /// Factor on the motion the model adds between the keys: 1 leaves it as the model made it,
+    /// more is livelier, less is closer to the keys' interpolation (default 1.5, at most 3).
+    #[arg(long)]
+    pub detail_gain: Option<f32>,
 }
 
 impl CleanupArgs {
@@ -97,6 +105,8 @@ impl CleanupArgs {
             rotation_hz: self.rotation_hz,
             trunk_hz: self.trunk_hz,
             leg_hz: self.leg_hz,
+            key_soften_hz: self.key_soften_hz,
+            detail_gain: self.detail_gain,
             ..request
         }
     }

@@ -53,7 +53,19 @@ pub struct DetailRequest {
     /// (default [`crate::model::refine::LEG_HZ`]).
     #[serde(default)]
     pub leg_hz: Option<f64>,
+    /// Cut-off (Hz) of the key softening; 0 turns it off
+    /// (default [`crate::model::key_shaping::KEY_SOFTEN_HZ`]).
+    #[serde(default)]
+    pub key_soften_hz: Option<f64>,
+    /// Factor on the motion R adds between the keys; 1 leaves it as R made it
+    /// (default [`crate::model::key_shaping::DETAIL_GAIN`]).
+    #[serde(default)]
+    pub detail_gain: Option<f32>,
 }
+
+/// The largest detail gain a request may ask for. Past 3 the amplified residual bends limbs
+/// past what a body does.
+pub const MAX_DETAIL_GAIN: f32 = 3.0;
 
 /// Output rate of a key export (one frame per key, below [`KEY_EXPORT_FPS`]) unless `--fps` says.
 pub const KEY_EXPORT_OUTPUT_FPS: f64 = 30.0;
@@ -94,9 +106,13 @@ impl DetailRequest {
                 return bad("fps", format!("must be in [1, 1000] frames per second, got {fps}"));
             }
         }
-        for (setting, value) in
-            [("root_path_hz", self.root_path_hz), ("rotation_hz", self.rotation_hz), ("trunk_hz", self.trunk_hz), ("leg_hz", self.leg_hz)]
-        {
+        for (setting, value) in [
+            ("root_path_hz", self.root_path_hz),
+            ("rotation_hz", self.rotation_hz),
+            ("trunk_hz", self.trunk_hz),
+            ("leg_hz", self.leg_hz),
+            ("key_soften_hz", self.key_soften_hz),
+        ] {
             if let Some(hz) = value {
                 // The low-passes run at the model rate: at or past its Nyquist they do nothing.
                 let nyquist = MODEL_FPS / 2.0;
@@ -106,6 +122,11 @@ impl DetailRequest {
                         format!("must be a frequency in [0, {nyquist}) Hz (0: off; the model runs at {MODEL_FPS} fps), got {hz}"),
                     );
                 }
+            }
+        }
+        if let Some(g) = self.detail_gain {
+            if !(g.is_finite() && (0.0..=MAX_DETAIL_GAIN).contains(&g)) {
+                return bad("detail_gain", format!("must be in [0, {MAX_DETAIL_GAIN}] (1: as the model made it), got {g}"));
             }
         }
         for (setting, v) in [("steps", self.steps), ("refine_every", self.refine_every)] {
@@ -127,11 +148,13 @@ impl DetailRequest {
             (self.rotation_hz, &mut sampler.rotation_hz),
             (self.trunk_hz, &mut sampler.trunk_hz),
             (self.leg_hz, &mut sampler.leg_hz),
+            (self.key_soften_hz, &mut sampler.key_soften_hz),
         ] {
             if let Some(hz) = hz {
                 *cutoff = low_pass_cutoff(hz);
             }
         }
+        sampler.detail_gain = self.detail_gain.unwrap_or(sampler.detail_gain);
     }
 }
 

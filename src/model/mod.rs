@@ -5,6 +5,7 @@
 pub mod baselines;
 pub mod denoiser;
 pub mod diffusion;
+pub mod key_shaping;
 pub mod method;
 pub mod ops;
 pub mod prior;

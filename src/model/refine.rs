@@ -16,11 +16,12 @@ use rand_chacha::ChaCha8Rng;
 
 use crate::model::baselines;
 use crate::model::diffusion;
+use crate::model::key_shaping::{self, amplify_detail, key_nearness, soften_keys};
 pub use crate::model::window::{carry_weight, joint_dims, tolerance_row, MethodParams, ModelKey, WindowProblem};
 use crate::model::{Cancelled, Denoiser, Prior};
 use crate::motion::features::{self, Normalizer, FEATURE_DIM, MODEL_FPS, ROOT_DIMS};
 use crate::motion::kinematics::{mat_to_6d, sixd_to_mat};
-use crate::motion::skeleton::{index_of, LEG_JOINTS, NUM_JOINTS};
+use crate::motion::skeleton::{leg_joint_indices, NUM_JOINTS};
 use crate::motion::{contact, filter};
 
 pub use crate::model::method::SamplerKind;
@@ -49,6 +50,13 @@ pub struct SamplerConfig {
     /// Cut-off (Hz) of the same low-pass on the legs' rotations after the foot lock; `None`
     /// keeps the lock's IK as it is. See [`LEG_HZ`].
     pub leg_hz: Option<f64>,
+    /// Cut-off (Hz) of the low-passed copy the output is blended towards near each key, after
+    /// the other low-passes; `None` leaves the keys' neighbourhoods as they are. See
+    /// [`key_shaping::KEY_SOFTEN_HZ`].
+    pub key_soften_hz: Option<f64>,
+    /// Factor on the slow part of R's residual over X, faded out at the keys (1: as R made it).
+    /// See [`key_shaping::DETAIL_GAIN`].
+    pub detail_gain: f32,
 }
 
 /// A sampler as reports and benchmarks show it.
@@ -73,6 +81,16 @@ pub struct SamplerSummary {
     /// Cut-off of the legs' low-pass after the foot lock, Hz (absent: off).
     #[serde(default)]
     pub leg_hz: Option<f64>,
+    /// Cut-off of the key softening's low-pass, Hz (absent: off).
+    #[serde(default)]
+    pub key_soften_hz: Option<f64>,
+    /// The detail gain (absent in reports of builds before it: 1).
+    #[serde(default = "unit_gain")]
+    pub detail_gain: f32,
+}
+
+fn unit_gain() -> f32 {
+    1.0
 }
 
 impl SamplerSummary {
@@ -88,15 +106,18 @@ impl SamplerSummary {
             trunk_hz: sampler.trunk_hz,
             foot_lock: sampler.foot_lock,
             leg_hz: sampler.leg_hz,
+            key_soften_hz: sampler.key_soften_hz,
+            detail_gain: sampler.detail_gain,
         }
     }
 
     /// One line, e.g. "ddim 50 steps, refine every 5, ground fix on, root path 2 Hz, rotations
-    /// 8 Hz, trunk 4 Hz, foot lock on, legs 5 Hz".
+    /// 6 Hz, trunk 4 Hz, keys softened 4 Hz, detail gain 1.5, foot lock on, legs 4 Hz".
     pub fn describe(&self) -> String {
         let root = self.root_path_hz.map_or("root path as sampled".to_string(), |hz| format!("root path {hz} Hz"));
         let rotations = self.rotation_hz.map_or("rotations as sampled".to_string(), |hz| format!("rotations {hz} Hz"));
         let trunk = self.trunk_hz.map_or("trunk as sampled".to_string(), |hz| format!("trunk {hz} Hz"));
+        let keys = self.key_soften_hz.map_or("keys as sampled".to_string(), |hz| format!("keys softened {hz} Hz"));
         let lock = match (self.foot_lock, self.leg_hz) {
             (false, _) => "foot lock off".to_string(),
             (true, None) => "foot lock on, legs as locked".to_string(),
@@ -104,11 +125,12 @@ impl SamplerSummary {
         };
         let on = |b: bool| if b { "on" } else { "off" };
         format!(
-            "{} {} steps, refine every {}, ground fix {}, {root}, {rotations}, {trunk}, {lock}",
+            "{} {} steps, refine every {}, ground fix {}, {root}, {rotations}, {trunk}, {keys}, detail gain {}, {lock}",
             self.kind,
             self.steps,
             self.refine_every,
             on(self.ground_fix),
+            self.detail_gain,
         )
     }
 }
@@ -126,10 +148,14 @@ pub const ROOT_PATH_HZ: f64 = 2.0;
 /// rotations, most in hands and feet (2-3× real's jerk). On 20 held-out clips (root path 2 Hz):
 /// 8 Hz took Jitter 244 → 215 and 6 Hz → 191, FootSkate, KE and PS-FD unchanged, joint speed
 /// 0.95 → 0.94 / 0.93 × real; on all 100 bench clips 6 Hz left joint speed at 0.896 × real,
-/// under the 0.9 the motion should keep, so 8 Hz. Run after the foot lock it would undo some
-/// of the pinning (6 Hz: FootSkate 0.21 → 0.23), so it runs before; only the legs are
-/// low-passed again after the lock ([`LEG_HZ`]), with a longer ease to give the pinning back.
-pub const ROTATION_HZ: f64 = 8.0;
+/// under the 0.9 the motion should keep, so it was 8 Hz until the detail gain
+/// ([`key_shaping::DETAIL_GAIN`]) gave the speed back. With the gain and key softening, on all
+/// 100 clips, 8 Hz with legs at 5 Hz gave Jitter 144 and joint speed 0.950; legs at 4 Hz gave
+/// 137 and 0.934; rotations at 6 Hz as well gave 134 and 0.932 (README, Results). Run after
+/// the foot lock it would undo some of the pinning (6 Hz: FootSkate 0.21 → 0.23), so it runs
+/// before; only the legs are low-passed again after the lock ([`LEG_HZ`]), with a longer ease
+/// to give the pinning back.
+pub const ROTATION_HZ: f64 = 6.0;
 
 /// Default cut-off of the trunk's low-pass: the root's height and the hips' world rotation.
 /// Every joint's world jerk carries the trunk's, and after the other low-passes the hips' own
@@ -150,8 +176,9 @@ pub const TRUNK_HZ: f64 = 4.0;
 /// ease ([`contact::EASE_S`]) more than gives back. On 30 held-out bench clips at `detail`'s
 /// default tolerances (README, Results), 8 / 6 / 5 / 4 Hz took Jitter 148 → 145 / 136 / 130 /
 /// 125, FootSkate 0.137 → 0.140 / 0.140 / 0.144 / 0.155 and joint speed 0.918 → 0.916 / 0.909 /
-/// 0.901 / 0.884 × real; with the 0.4 s ease, 5 Hz gave 133, 0.096, 0.932.
-pub const LEG_HZ: f64 = 5.0;
+/// 0.901 / 0.884 × real; with the 0.4 s ease, 5 Hz gave 133, 0.096, 0.932. With the detail
+/// gain to make up the speed, 4 Hz (see [`ROTATION_HZ`]).
+pub const LEG_HZ: f64 = 4.0;
 
 /// A low-pass cut-off as flags and settings spell it: 0 turns the low-pass off.
 pub fn low_pass_cutoff(hz: f64) -> Option<f64> {
@@ -171,6 +198,8 @@ impl SamplerConfig {
             trunk_hz: Some(TRUNK_HZ),
             foot_lock: true,
             leg_hz: Some(LEG_HZ),
+            key_soften_hz: Some(key_shaping::KEY_SOFTEN_HZ),
+            detail_gain: key_shaping::DETAIL_GAIN,
         }
     }
     /// The paper's sampler: 1000 DDPM steps, refinement every 100.
@@ -419,6 +448,8 @@ pub fn sample_window(
     };
     // Smoothed before the exact constraints, so imposed keys and carried frames stay exact.
     let out = low_pass(&out, problem.valid, sampler)?;
+    // U has no condition, so no residual over X to amplify.
+    let out = shape_at_keys(&out, (!matches!(method, MethodParams::Prior)).then_some(&x_cond), problem, sampler)?;
     let out = if sampler.foot_lock { lock_feet_in_window(norm, &out, problem.valid, sampler)? } else { out };
     let out = constrain(out)?;
     let mut rows = raw(norm, &out)?;
@@ -460,6 +491,27 @@ pub fn low_pass_rows(rows: &mut [f32], sampler: &SamplerConfig) {
     }
 }
 
+/// Key softening, then the detail gain over the condition `x_cond` when there is one, on the
+/// first `problem.valid` frames of the normalised window `x` [1, frames, dim] ([`key_shaping`]).
+fn shape_at_keys(x: &Tensor, x_cond: Option<&Tensor>, problem: &WindowProblem, sampler: &SamplerConfig) -> Result<Tensor> {
+    let gain = x_cond.map_or(1.0, |_| sampler.detail_gain);
+    if sampler.key_soften_hz.is_none() && gain == 1.0 {
+        return Ok(x.clone());
+    }
+    let (_, frames, dim) = x.dims3()?;
+    let valid = problem.valid * dim;
+    let mut rows = x.flatten_all()?.to_vec1::<f32>()?;
+    let nearness = key_nearness(problem, problem.valid);
+    if let Some(hz) = sampler.key_soften_hz {
+        soften_keys(&mut rows[..valid], &nearness, hz);
+    }
+    if let Some(x_cond) = x_cond.filter(|_| gain != 1.0) {
+        let x = x_cond.flatten_all()?.to_vec1::<f32>()?;
+        amplify_detail(&mut rows[..valid], &x[..valid], &nearness, gain);
+    }
+    Ok(Tensor::from_vec(rows, (1, frames, dim), x.device())?)
+}
+
 /// [`lock_feet_and_smooth_legs`] on the first `valid` frames of the normalised window `x`
 /// [1, frames, dim].
 fn lock_feet_in_window(norm: &Normalizer, x: &Tensor, valid: usize, sampler: &SamplerConfig) -> Result<Tensor> {
@@ -478,7 +530,7 @@ pub fn lock_feet_and_smooth_legs(rows: &mut [f32], sampler: &SamplerConfig) {
     contact::lock_feet(&mut motion);
     rows.copy_from_slice(&features::to_features(&motion, Some([0.0, 0.0])).0);
     if let Some(hz) = sampler.leg_hz {
-        let legs: Vec<usize> = LEG_JOINTS.iter().map(|name| index_of(name).expect("a canonical joint")).flat_map(joint_dims).collect();
+        let legs: Vec<usize> = leg_joint_indices().into_iter().flat_map(joint_dims).collect();
         filter::low_pass(rows, FEATURE_DIM, &legs, hz, MODEL_FPS);
     }
 }

@@ -58,6 +58,11 @@ pub const IMPORTANT_JOINTS: [&str; 9] = ["hip", "lShldr", "rShldr", "lForeArm", 
 /// Thigh, shin and foot of each side: the joints the foot lock's IK moves.
 pub const LEG_JOINTS: [&str; 6] = ["lThigh", "lShin", "lFoot", "rThigh", "rShin", "rFoot"];
 
+/// [`LEG_JOINTS`] as canonical joint indices.
+pub fn leg_joint_indices() -> Vec<usize> {
+    LEG_JOINTS.iter().map(|name| index_of(name).expect("a canonical joint")).collect()
+}
+
 /// Joints a rig may lack; the canonical joint then stays at its rest rotation: collars, the head
 /// (the neck's End Site ends the chain) and the chest (a single spine joint plays the abdomen).
 pub const OPTIONAL_JOINTS: [&str; 4] = ["lCollar", "rCollar", "head", "chest"];
