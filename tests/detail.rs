@@ -819,6 +819,45 @@ fn cli_fps_sets_the_output_rate_and_keys_keep_their_time() {
 }
 
 #[test]
+fn the_detail_gain_moves_the_upper_body_and_leaves_the_root_hips_and_legs() {
+    let model = tiny_model();
+    let prior = prior(model.path());
+    let shot = Shot::open(&sample("kick.bvh")).unwrap();
+    let run = |gain: f32| {
+        let sampler = SamplerConfig { steps: 4, refine_every: 2, detail_gain: gain, ..SamplerConfig::fast() };
+        let o = DetailOptions { sampler, ..opts(MethodParams::Refine { running: false }, 3) };
+        detail::detail(&prior, &shot, &o, &mut Silent).unwrap().model_rate
+    };
+    let (plain, gained) = (run(1.0), run(2.0));
+    let most_turned = |j: usize| {
+        (0..plain.len()).map(|f| rotation_angle_deg(&mat_mul(&transpose(&plain.rot[f][j]), &gained.rot[f][j]))).fold(0.0, f64::max)
+    };
+    let upper = ["abdomen", "chest", "lShldr", "lForeArm", "rShldr", "rForeArm"].map(|n| skeleton::index_of(n).unwrap());
+    assert!(upper.iter().any(|&j| most_turned(j) > 0.5), "the gain moved no upper-body joint");
+    for j in std::iter::once(0).chain(skeleton::leg_joint_indices()) {
+        assert!(most_turned(j) < 1e-3, "{} turned {}° with the gain", CANONICAL[j].name, most_turned(j));
+    }
+    for f in 0..plain.len() {
+        let (a, b) = (plain.root[f], gained.root[f]);
+        assert!((0..3).all(|i| (a[i] - b[i]).abs() < 1e-6), "frame {f}: root {a:?} vs {b:?}");
+    }
+}
+
+#[test]
+fn the_detail_gain_comes_from_the_flag_over_the_sidecar_over_the_default() {
+    use unblock::detail::DetailRequest;
+    use unblock::model::key_shaping::DETAIL_GAIN;
+    let dir = tempfile::tempdir().unwrap();
+    let input = dir.path().join("kick.bvh");
+    std::fs::copy(sample("kick.bvh"), &input).unwrap();
+    let gain = |request: DetailRequest| DetailOptions::resolve(&Shot::open(&input).unwrap(), &request).unwrap().sampler.detail_gain;
+    assert_eq!(gain(DetailRequest::default()), DETAIL_GAIN);
+    std::fs::write(dir.path().join("kick.toml"), "[sampler]\ndetail_gain = 1.2\n").unwrap();
+    assert_eq!(gain(DetailRequest::default()), 1.2);
+    assert_eq!(gain(DetailRequest { detail_gain: Some(1.0), ..DetailRequest::default() }), 1.0);
+}
+
+#[test]
 fn cleanup_cut_offs_resolve_0_turns_one_off_and_past_nyquist_is_refused() {
     use unblock::detail::{DetailError, DetailRequest};
     use unblock::model::key_shaping::{DETAIL_GAIN, KEY_SOFTEN_HZ};

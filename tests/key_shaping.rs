@@ -1,7 +1,7 @@
 //! Key softening and the detail gain (`model::key_shaping`): where each acts, on which columns
 //! and by how much.
 
-use unblock::model::key_shaping::{amplify_detail, detail_columns, key_nearness, soften_keys, DETAIL_BAND_HZ};
+use unblock::model::key_shaping::{amplify_detail, detail_columns, gain_fade, key_nearness, soften_keys, DETAIL_BAND_HZ};
 use unblock::model::refine::{ModelKey, WindowProblem};
 use unblock::motion::features::{rot_offset, FEATURE_DIM, MODEL_FPS};
 use unblock::motion::skeleton::{index_of, LEG_JOINTS, NUM_JOINTS};
@@ -36,16 +36,25 @@ fn nearness_is_one_on_a_key_falls_with_distance_and_is_zero_without_keys() {
 
 #[test]
 fn softening_takes_the_kink_out_at_a_key_and_leaves_frames_away_from_it() {
-    // A tent: the linear interpolation's velocity jumps at the key (frame 30).
-    let tent = |i: usize| 1.0 - (i as f32 - 30.0).abs() / 30.0;
+    // A tent, whose velocity jumps at the key (frame 30), with a 7 Hz ripple on it: a low-pass
+    // would take the ripple everywhere, the softening only near the key.
+    let ripple = |i: usize| 0.05 * (std::f32::consts::TAU * 7.0 * i as f32 / MODEL_FPS as f32).sin();
+    let tent = |i: usize| 1.0 - (i as f32 - 30.0).abs() / 30.0 + ripple(i);
     let before = rows_of(tent);
     let mut after = before.clone();
     soften_keys(&mut after, &key_nearness(&problem(&[30]), FRAMES), 4.0);
-    let column = rot_offset(index_of("rForeArm").unwrap());
-    let kink = |rows: &[f32]| (at(rows, 29, column) - 2.0 * at(rows, 30, column) + at(rows, 31, column)).abs();
-    assert!(kink(&after) < 0.5 * kink(&before), "kink {} -> {}", kink(&before), kink(&after));
-    for f in (0..18).chain(43..FRAMES) {
-        assert!((at(&after, f, column) - tent(f)).abs() < 1e-4, "frame {f} moved");
+    let kink = |rows: &[f32], c: usize| (at(rows, 29, c) - 2.0 * at(rows, 30, c) + at(rows, 31, c)).abs();
+    // Root height, the hips' world rotation and a limb are softened.
+    for column in [1, rot_offset(0), rot_offset(index_of("rForeArm").unwrap())] {
+        assert!(
+            kink(&after, column) < 0.5 * kink(&before, column),
+            "column {column}: kink {} -> {}",
+            kink(&before, column),
+            kink(&after, column)
+        );
+        for f in (0..18).chain(43..FRAMES) {
+            assert!((at(&after, f, column) - tent(f)).abs() < 2e-3, "column {column}: frame {f} moved");
+        }
     }
     // The root's path is the root path low-pass's: untouched.
     for f in 0..FRAMES {
@@ -81,6 +90,13 @@ fn the_gain_scales_the_slow_residual_between_keys_not_at_them_nor_the_root_hips_
             assert!((0..FRAMES).all(|f| at(&amplified, f, c) == at(&sampled, f, c)), "column {c} was changed");
         }
     }
+    // Between the key and the far frames the gain fades in with the nearness.
+    let c = rot_offset(index_of("lForeArm").unwrap());
+    for f in [11, 12, 13] {
+        let ratio = residual(&amplified, f, c) / residual(&sampled, f, c);
+        let expected = 1.0 + 0.5 * (1.0 - near[f]);
+        assert!((ratio - expected).abs() < 0.05, "frame {f}: × {ratio}, expected × {expected}");
+    }
     // Gain 1: as sampled.
     let mut same = sampled.clone();
     amplify_detail(&mut same, &x, &near, 1.0);
@@ -97,4 +113,15 @@ fn the_gain_leaves_fast_residual_alone() {
     let c = detail_columns()[0];
     let energy = |rows: &[f32]| (10..50).map(|f| at(rows, f, c).powi(2)).sum::<f32>();
     assert!(energy(&amplified) < 1.2 * energy(&tremble), "{} vs {}", energy(&amplified), energy(&tremble));
+}
+
+#[test]
+fn the_gain_fades_out_over_a_long_shots_carried_frames() {
+    let mut p = problem(&[40]);
+    p.carried = (0..10).map(|f| (f, vec![0.0; FEATURE_DIM])).collect();
+    let fade = gain_fade(&p, FRAMES);
+    let near = key_nearness(&p, FRAMES);
+    assert_eq!(fade[0], 1.0, "the first carried frame is the previous window's");
+    assert!((1..10).all(|f| fade[f] >= near[f] && fade[f] > 0.0 && fade[f] <= fade[f - 1]), "{fade:?}");
+    assert!((10..FRAMES).all(|f| fade[f] == near[f]), "past the overlap only the keys fade the gain");
 }

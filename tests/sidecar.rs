@@ -44,6 +44,7 @@ steps = 200
 refine_every = 20
 guidance_weight = 2.5
 softmask_width = 0.25
+detail_gain = 1.2
 
 [[key]]
 frame = 12
@@ -82,6 +83,7 @@ fn full_example_parses() {
     assert_eq!(s.sampler.refine_every, 20);
     assert_eq!(s.sampler.guidance_weight, 2.5);
     assert_eq!(s.sampler.softmask_width, 0.25);
+    assert_eq!(s.sampler.detail_gain, 1.2);
     assert_eq!(s.key_overrides.len(), 2);
     assert_eq!(s.key_overrides[0], KeyOverride { frame: 0, tolerance: Some(1.0), posed: vec![], joints: Default::default() });
     let k12 = &s.key_overrides[1];
@@ -157,6 +159,7 @@ fn empty_file_gives_defaults() {
         assert_eq!(s.sampler.refine_every, 5);
         assert_eq!(s.sampler.guidance_weight, 1.0);
         assert_eq!(s.sampler.softmask_width, 0.5);
+        assert_eq!(s.sampler.detail_gain, unblock::model::key_shaping::DETAIL_GAIN);
         assert!(s.key_overrides.is_empty());
         assert_eq!(s.rig, d.rig);
         assert!(s.rig.map.is_empty() && s.rig.up.is_none() && s.rig.unit.is_none());
@@ -444,6 +447,9 @@ fn rig_errors() {
 fn bad_sampler_numbers() {
     error_at("[sampler]\nguidance_weight = inf\n", 2);
     error_at("[sampler]\n\nsoftmask_width = -0.5\n", 3);
+    let (msg, _) = error_at("[sampler]\ndetail_gain = 4\n", 2);
+    assert!(msg.contains("detail_gain") && msg.contains("0 to 3"), "{msg}");
+    error_at("[sampler]\ndetail_gain = nan\n", 2);
 }
 
 #[test]

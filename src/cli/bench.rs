@@ -80,27 +80,34 @@ impl BenchArgs {
         self.out.clone().unwrap_or_else(|| Path::new("bench").join(mode))
     }
 
-    /// The `--sampler` family's defaults under the cleanup flags.
-    fn sampler(&self) -> SamplerConfig {
-        let mut sampler = SamplerConfig::of_kind(self.sampler);
-        self.cleanup.over(DetailRequest::default()).apply_cleanup(&mut sampler);
-        sampler
+    /// The cleanup flags as a request, refused (naming the flag) where `detail` would refuse them.
+    fn cleanup(&self) -> Result<DetailRequest> {
+        let request = self.cleanup.over(DetailRequest::default());
+        request.validate().map_err(super::detail::flag_error)?;
+        Ok(request)
     }
 
-    fn options(&self, progress: BenchProgress) -> bench::BenchOptions {
-        bench::BenchOptions {
+    /// The `--sampler` family's defaults under the cleanup flags.
+    fn sampler(&self) -> Result<SamplerConfig> {
+        let mut sampler = SamplerConfig::of_kind(self.sampler);
+        self.cleanup()?.apply_cleanup(&mut sampler);
+        Ok(sampler)
+    }
+
+    fn options(&self, progress: BenchProgress) -> Result<bench::BenchOptions> {
+        Ok(bench::BenchOptions {
             data: self.data.clone(),
             cache: self.cache.clone(),
             clips: self.clips,
             methods: self.methods.clone(),
             seed: self.seed,
-            sampler: self.sampler(),
+            sampler: self.sampler()?,
             model_dir: self.model.clone(),
             encoder_dir: self.encoder.clone(),
             out_stem: self.out_stem(),
             progress,
             threads: self.threads.max(1),
-        }
+        })
     }
 }
 
@@ -125,7 +132,7 @@ pub fn run(a: &BenchArgs) -> Result<()> {
     let out = a.out_stem();
     let started = std::time::Instant::now();
     if a.speed {
-        let page = bench::speed_markdown(&a.model, &a.cache, a.data.as_deref())?;
+        let page = bench::speed_markdown(&a.model, &a.cache, a.data.as_deref(), &a.cleanup()?)?;
         warn(&page.warnings);
         println!("{}", page.markdown);
         let path = bench::with_ext(&out, "md");
@@ -136,13 +143,13 @@ pub fn run(a: &BenchArgs) -> Result<()> {
     // Each run owns its options, and with them the bar: it is cleared before anything prints.
     let (warnings, markdown, png) = if a.denoiser {
         let probe = ProbeOptions { windows: a.windows, timesteps: a.probe_t.clone(), ..ProbeOptions::default() };
-        let r = bench::run_probe(&a.options(bar("denoiser probe")), &probe)?;
+        let r = bench::run_probe(&a.options(bar("denoiser probe"))?, &probe)?;
         (r.warnings, r.markdown, false)
     } else if a.ablations {
-        let r = bench::run_ablations(&a.options(bar("ablations")), a.clips)?;
+        let r = bench::run_ablations(&a.options(bar("ablations"))?, a.clips)?;
         (r.warnings, r.markdown, true)
     } else {
-        let r = bench::run_bench(&a.options(bar("Table 1")))?;
+        let r = bench::run_bench(&a.options(bar("Table 1"))?)?;
         (r.warnings, r.markdown, false)
     };
     warn(&warnings);

@@ -198,7 +198,7 @@ fn detail_one(prior: &Prior, file: &Path, a: &DetailArgs, request: &DetailReques
 }
 
 /// A library settings error, spelled as the flag the user typed.
-fn flag_error(e: DetailError) -> anyhow::Error {
+pub(crate) fn flag_error(e: DetailError) -> anyhow::Error {
     match e {
         DetailError::Options { setting, message } => {
             let flag = match setting {

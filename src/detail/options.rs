@@ -9,6 +9,7 @@ use crate::detail::blocking::KEY_EXPORT_FPS;
 use crate::detail::error::DetailError;
 use crate::detail::sidecar::Sidecar;
 use crate::detail::Shot;
+use crate::model::key_shaping::MAX_DETAIL_GAIN;
 use crate::model::method::{Method, SamplerKind};
 use crate::model::refine::{low_pass_cutoff, MethodParams, SamplerConfig};
 use crate::motion::features::MODEL_FPS;
@@ -58,14 +59,11 @@ pub struct DetailRequest {
     #[serde(default)]
     pub key_soften_hz: Option<f64>,
     /// Factor on the motion R adds between the keys; 1 leaves it as R made it
-    /// (default [`crate::model::key_shaping::DETAIL_GAIN`]).
+    /// (default: the sidecar's `[sampler] detail_gain`, else
+    /// [`crate::model::key_shaping::DETAIL_GAIN`]).
     #[serde(default)]
     pub detail_gain: Option<f32>,
 }
-
-/// The largest detail gain a request may ask for. Past 3 the amplified residual bends limbs
-/// past what a body does.
-pub const MAX_DETAIL_GAIN: f32 = 3.0;
 
 /// Output rate of a key export (one frame per key, below [`KEY_EXPORT_FPS`]) unless `--fps` says.
 pub const KEY_EXPORT_OUTPUT_FPS: f64 = 30.0;
@@ -171,6 +169,7 @@ impl DetailOptions {
         sampler.steps = request.steps.or(sidecar_sampler.map(|s| s.steps)).unwrap_or(sampler.steps);
         sampler.refine_every = request.refine_every.or(sidecar_sampler.map(|s| s.refine_every)).unwrap_or(sampler.refine_every);
         sampler.ground_fix = !request.no_ground_fix;
+        sampler.detail_gain = side.sampler.detail_gain;
         request.apply_cleanup(&mut sampler);
         let width_s = request.softmask_width.unwrap_or(side.sampler.softmask_width);
         let method = match method {

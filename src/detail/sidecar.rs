@@ -29,6 +29,8 @@
 //! guidance_weight = 1.0     # guidance strength for method = "guidance"; default 1.0
 //! softmask_width = 0.5      # soft-mask width in seconds for method = "softmask",
 //!                           #   >= 0; default 0.5
+//! detail_gain = 1.5         # factor on the motion the model adds between the keys,
+//!                           #   0 to 3 (1: as the model made it); default 1.5
 //!
 //! [[key]]                   # optional, repeatable: overrides for one key frame
 //! frame = 12                # required: the key frame; must be one of `keys` when
@@ -69,6 +71,8 @@ use std::ops::Range;
 use std::path::{Path, PathBuf};
 use std::str::FromStr;
 use toml::Spanned;
+
+use crate::model::key_shaping::MAX_DETAIL_GAIN;
 
 /// The only sidecar schema version this crate reads.
 pub const SCHEMA_VERSION: u32 = 1;
@@ -118,6 +122,8 @@ pub struct Sampler {
     pub guidance_weight: f32,
     /// Soft-mask width in seconds for [`Method::SoftMask`].
     pub softmask_width: f32,
+    /// The detail gain ([`crate::model::key_shaping::DETAIL_GAIN`]).
+    pub detail_gain: f32,
 }
 
 impl Default for Sampler {
@@ -128,6 +134,7 @@ impl Default for Sampler {
             refine_every: default_refine_every(DEFAULT_DDIM_STEPS),
             guidance_weight: DEFAULT_GUIDANCE_WEIGHT,
             softmask_width: DEFAULT_SOFTMASK_WIDTH,
+            detail_gain: crate::model::key_shaping::DETAIL_GAIN,
         }
     }
 }
@@ -501,6 +508,7 @@ struct RawSampler {
     refine_every: Option<Spanned<i64>>,
     guidance_weight: Option<Spanned<f64>>,
     softmask_width: Option<Spanned<f64>>,
+    detail_gain: Option<Spanned<f64>>,
 }
 
 #[derive(Deserialize)]
@@ -783,6 +791,16 @@ impl Sidecar {
                     ));
                 }
                 out.sampler.softmask_width = x as f32;
+            }
+            if let Some(g) = &s.detail_gain {
+                let x = *g.get_ref();
+                if !(x.is_finite() && (0.0..=MAX_DETAIL_GAIN as f64).contains(&x)) {
+                    return Err(cx.err(
+                        &g.span(),
+                        InvalidKind::BadNumber { field: "[sampler].detail_gain".into(), value: x, requirement: "a number from 0 to 3" },
+                    ));
+                }
+                out.sampler.detail_gain = x as f32;
             }
         }
 

@@ -2,20 +2,23 @@
 //! low-passes and before the foot lock:
 //! - **key softening**: X is the keys linearly interpolated, so its velocity jumps at every key
 //!   frame, and R's output keeps part of that kink. The jitter probe put the jerk at the key
-//!   frames at 1.7× real's, and at 1.1× five frames or more away. Near each key the output is blended
-//!   towards a low-passed copy of itself, by a Gaussian of the distance to the key.
-//! - **detail gain**: R regresses towards its condition. The denoiser probe shows x̂₀ keeping
-//!   0.91 of the real motion's energy at t = 50 and 0.86 at t = 200, and in locomotion the
-//!   sampled upper body moves at about half real speed. So the slow part (below
-//!   [`DETAIL_BAND_HZ`]) of R's residual over X, which is the motion R adds between the keys,
-//!   is scaled by the gain. Near the keys the gain fades out, so keys stay where refinement put
-//!   them. The hips' world rotation is left alone, because its residual turns and tilts the whole
-//!   body. The legs are left alone too: the foot lock drives them from the feet.
+//!   frames at 1.7× real's, and at 1.1× five frames or more away. Near each key the output is
+//!   blended towards a low-passed copy of itself, by a Gaussian of the distance to the key. On
+//!   the key frame itself the weight is 1, so the key pose becomes its own low-pass.
+//! - **detail gain**: the output is too still. The network predicts a residual over its base
+//!   (X for R), so an under-confident prediction falls back towards X's straight lines. The
+//!   denoiser probe's x̂₀ keeps 0.91 of the real motion's energy at t = 50 and 0.86 at t = 200,
+//!   and in locomotion the sampled upper body moves at about half real speed. So the slow part
+//!   (below [`DETAIL_BAND_HZ`]) of the residual over X, which is the motion R adds between the
+//!   keys, is scaled by the gain. The gain fades out near the keys, so it leaves the keys where
+//!   refinement put them. The hips' world rotation is left alone, because its residual turns
+//!   and tilts the whole body. The legs are left alone too, with or without the foot lock: the
+//!   lock drives them from the feet, and without it scaled legs would slide the feet.
 //!
 //! Both work on normalised feature rows. Normalisation is affine per feature, so blends and
 //! residuals are the same as on raw values.
 
-use crate::model::window::{joint_dims, WindowProblem};
+use crate::model::window::{carry_weight, joint_dims, WindowProblem};
 use crate::motion::features::{FEATURE_DIM, MODEL_FPS, ROOT_DIMS};
 use crate::motion::filter;
 use crate::motion::skeleton::{leg_joint_indices, NUM_JOINTS};
@@ -25,13 +28,14 @@ use crate::motion::skeleton::{leg_joint_indices, NUM_JOINTS};
 /// that. At 2.5 frames (0.125 s) the weight is 0.73 two frames out, 0.49 three out and
 /// 0.14 five out. On 30 held-out bench clips, softening alone at 4 Hz with σ = 1.5 took Jitter
 /// 133 → 123 and joint speed 0.932 → 0.916; σ = 2.5 took them to 120 and 0.912 (README,
-/// Results). Without the fade at the keys, gain 1.5 put the posed joints' key error at 8.1 cm;
-/// with it, 6.6 cm.
+/// Results). On those 30 clips, with the gain still on the hips' rotation, gain 1.5 without the
+/// fade at the keys put the posed joints' key error at 8.1 cm; with the fade, 6.6 cm.
 pub const KEY_NEIGHBOURHOOD_FRAMES: f64 = 2.5;
 
 /// Default cut-off of the low-passed copy that key softening blends towards. On all 100 bench
-/// clips with the default gain, rotations at 6 Hz and legs at 4 Hz, 4 Hz gave Jitter 134, joint
-/// speed 0.932 × real and PS-FD 0.95; 3 Hz gave 131, 0.923 and 1.00.
+/// clips with gain 1.5 (then still on the hips' rotation), rotations at 6 Hz and legs at 4 Hz,
+/// 4 Hz gave Jitter 134, joint speed 0.932 × real and PS-FD 0.95; 3 Hz gave 131, 0.923 and 1.00.
+/// With the gain off the hips, 4 Hz gives 123, 0.928 and 0.95.
 pub const KEY_SOFTEN_HZ: f64 = 4.0;
 
 /// Default detail gain: the factor on the slow part of R's residual over X (1: as R made it).
@@ -47,6 +51,11 @@ pub const KEY_SOFTEN_HZ: f64 = 4.0;
 /// real speed come out at 1.05 × real, and locomotion at 0.84.
 pub const DETAIL_GAIN: f32 = 1.5;
 
+/// The largest detail gain a request or a sidecar may ask for. This is a bound, not a measured
+/// optimum: the bench measured gains up to 2 (README, Results). 3 leaves room to experiment and
+/// still refuses a typo such as 15.
+pub const MAX_DETAIL_GAIN: f32 = 3.0;
+
 /// Cut-off of the residual's low-pass before the gain. Only the slow residual is amplified,
 /// because the fast part is mostly the noise the low-passes take out. On 30 clips at gain 1.3,
 /// before key softening was added, the whole residual gave Jitter 149 and its 3 Hz part 140,
@@ -54,8 +63,8 @@ pub const DETAIL_GAIN: f32 = 1.5;
 pub const DETAIL_BAND_HZ: f64 = 3.0;
 
 /// Per frame of `frames`, how near it is to an authored key of `problem`: 1 on a key frame,
-/// `exp(−d² / 2σ²)` at `d` frames from the nearest key ([`KEY_NEIGHBOURHOOD_FRAMES`]), 0 with
-/// no key in the window.
+/// `exp(−d² / 2σ²)` at `d` frames from the nearest key ([`KEY_NEIGHBOURHOOD_FRAMES`]; keys
+/// outside the window count too), 0 when `problem.keys` is empty.
 pub fn key_nearness(problem: &WindowProblem, frames: usize) -> Vec<f32> {
     let sigma = KEY_NEIGHBOURHOOD_FRAMES;
     (0..frames as i64)
@@ -64,6 +73,20 @@ pub fn key_nearness(problem: &WindowProblem, frames: usize) -> Vec<f32> {
             d.map_or(0.0, |d| (-((d * d) as f64) / (2.0 * sigma * sigma)).exp() as f32)
         })
         .collect()
+}
+
+/// Per frame of `frames`, how far the detail gain is faded out: [`key_nearness`], and on a long
+/// shot's carried frames at least the previous window's weight there ([`carry_weight`]). There X
+/// is mostly the previous window's output, so the residual is the two windows' disagreement,
+/// not detail.
+pub fn gain_fade(problem: &WindowProblem, frames: usize) -> Vec<f32> {
+    let mut fade = key_nearness(problem, frames);
+    for (i, (f, _)) in problem.carried.iter().enumerate() {
+        if let Some(w) = fade.get_mut(*f) {
+            *w = w.max(carry_weight(i, problem.carried.len()));
+        }
+    }
+    fade
 }
 
 /// Key softening on feature rows [frames × FEATURE_DIM]. The root's height and every rotation
@@ -81,8 +104,8 @@ pub fn soften_keys(rows: &mut [f32], nearness: &[f32], cutoff_hz: f64) {
 }
 
 /// The columns the detail gain scales: every joint rotation but the hips' (world) and the legs'.
-/// With the hips scaled as well, the turn sample's Jitter was 477 against 258 without them (271
-/// before the gain). On the 100 bench clips it was 134 against 123.
+/// With the hips scaled as well, the turn sample's Jitter was 477, against 258 without them and
+/// 271 before this session's stages. On the 100 bench clips it was 134 against 123.
 pub fn detail_columns() -> Vec<usize> {
     let legs = leg_joint_indices();
     (1..NUM_JOINTS).filter(|j| !legs.contains(j)).flat_map(joint_dims).collect()
@@ -90,16 +113,17 @@ pub fn detail_columns() -> Vec<usize> {
 
 /// The detail gain on feature rows [frames × FEATURE_DIM] over the condition `x` (rows of the
 /// same shape). On [`detail_columns`], the part of `rows − x` below [`DETAIL_BAND_HZ`] is scaled
-/// by `1 + (gain − 1)(1 − nearness)`. 6D values are left for the caller to re-orthonormalise.
-pub fn amplify_detail(rows: &mut [f32], x: &[f32], nearness: &[f32], gain: f32) {
+/// by `1 + (gain − 1)(1 − fade)`, with one `fade` per frame ([`gain_fade`]). 6D values are left
+/// for the caller to re-orthonormalise.
+pub fn amplify_detail(rows: &mut [f32], x: &[f32], fade: &[f32], gain: f32) {
     if gain == 1.0 {
         return;
     }
     let columns = detail_columns();
     let mut residual: Vec<f32> = rows.iter().zip(x).map(|(y, x)| y - x).collect();
     filter::low_pass(&mut residual, FEATURE_DIM, &columns, DETAIL_BAND_HZ, MODEL_FPS);
-    for ((row, residual), &near) in rows.chunks_mut(FEATURE_DIM).zip(residual.chunks(FEATURE_DIM)).zip(nearness) {
-        let extra = (gain - 1.0) * (1.0 - near);
+    for ((row, residual), &fade) in rows.chunks_mut(FEATURE_DIM).zip(residual.chunks(FEATURE_DIM)).zip(fade) {
+        let extra = (gain - 1.0) * (1.0 - fade);
         for &c in &columns {
             row[c] += extra * residual[c];
         }

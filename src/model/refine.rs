@@ -16,7 +16,7 @@ use rand_chacha::ChaCha8Rng;
 
 use crate::model::baselines;
 use crate::model::diffusion;
-use crate::model::key_shaping::{self, amplify_detail, key_nearness, soften_keys};
+use crate::model::key_shaping::{self, amplify_detail, gain_fade, key_nearness, soften_keys};
 pub use crate::model::window::{carry_weight, joint_dims, tolerance_row, MethodParams, ModelKey, WindowProblem};
 use crate::model::{Cancelled, Denoiser, Prior};
 use crate::motion::features::{self, Normalizer, FEATURE_DIM, MODEL_FPS, ROOT_DIMS};
@@ -51,16 +51,17 @@ pub struct SamplerConfig {
     /// keeps the lock's IK as it is. See [`LEG_HZ`].
     pub leg_hz: Option<f64>,
     /// Cut-off (Hz) of the low-passed copy the output is blended towards near each key, after
-    /// the other low-passes; `None` leaves the keys' neighbourhoods as they are. See
+    /// the root, rotation and trunk low-passes and before the foot lock; `None` leaves the keys'
+    /// neighbourhoods as they are. See
     /// [`key_shaping::KEY_SOFTEN_HZ`].
     pub key_soften_hz: Option<f64>,
-    /// Factor on the slow part of R's residual over X, faded out at the keys (1: as R made it).
-    /// See [`key_shaping::DETAIL_GAIN`].
+    /// Factor on the slow part of the residual over X, faded out at the keys and a long shot's
+    /// carried frames (1: as sampled). Every method but U alone. See [`key_shaping::DETAIL_GAIN`].
     pub detail_gain: f32,
 }
 
 /// A sampler as reports and benchmarks show it.
-#[derive(Clone, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct SamplerSummary {
     pub kind: String,
     /// Denoising steps actually run (DDPM: every timestep of the schedule).
@@ -91,6 +92,25 @@ pub struct SamplerSummary {
 
 fn unit_gain() -> f32 {
     1.0
+}
+
+impl Default for SamplerSummary {
+    /// Nothing run: no steps, every cleanup stage off, gain 1.
+    fn default() -> Self {
+        SamplerSummary {
+            kind: String::new(),
+            steps: 0,
+            refine_every: 0,
+            ground_fix: false,
+            root_path_hz: None,
+            rotation_hz: None,
+            trunk_hz: None,
+            foot_lock: false,
+            leg_hz: None,
+            key_soften_hz: None,
+            detail_gain: unit_gain(),
+        }
+    }
 }
 
 impl SamplerSummary {
@@ -149,9 +169,10 @@ pub const ROOT_PATH_HZ: f64 = 2.0;
 /// 8 Hz took Jitter 244 → 215 and 6 Hz → 191, FootSkate, KE and PS-FD unchanged, joint speed
 /// 0.95 → 0.94 / 0.93 × real; on all 100 bench clips 6 Hz left joint speed at 0.896 × real,
 /// under the 0.9 the motion should keep, so it was 8 Hz until the detail gain
-/// ([`key_shaping::DETAIL_GAIN`]) gave the speed back. With the gain and key softening, on all
-/// 100 clips, 8 Hz with legs at 5 Hz gave Jitter 144 and joint speed 0.950; legs at 4 Hz gave
-/// 137 and 0.934; rotations at 6 Hz as well gave 134 and 0.932 (README, Results). Run after
+/// ([`key_shaping::DETAIL_GAIN`]) gave the speed back. With the gain (then still on the hips'
+/// rotation) and key softening, on all 100 clips, 8 Hz with legs at 5 Hz gave Jitter 144 and
+/// joint speed 0.950; legs at 4 Hz gave 137 and 0.934; rotations at 6 Hz as well gave 134 and
+/// 0.932 (README, Results). With the gain off the hips, the defaults give 123 and 0.928. Run after
 /// the foot lock it would undo some of the pinning (6 Hz: FootSkate 0.21 → 0.23), so it runs
 /// before; only the legs are low-passed again after the lock ([`LEG_HZ`]), with a longer ease
 /// to give the pinning back.
@@ -205,6 +226,10 @@ impl SamplerConfig {
     /// The paper's sampler: 1000 DDPM steps, refinement every 100.
     pub fn paper() -> SamplerConfig {
         SamplerConfig { kind: SamplerKind::Ddpm, steps: 1000, refine_every: 100, ..SamplerConfig::fast() }
+    }
+    /// This sampler's kind, steps and interval with `other`'s ground fix and cleanup stages.
+    pub fn with_cleanup_of(self, other: &SamplerConfig) -> SamplerConfig {
+        SamplerConfig { kind: self.kind, steps: self.steps, refine_every: self.refine_every, ..*other }
     }
     /// The defaults of a sampler family.
     pub fn of_kind(kind: SamplerKind) -> SamplerConfig {
@@ -448,7 +473,9 @@ pub fn sample_window(
     };
     // Smoothed before the exact constraints, so imposed keys and carried frames stay exact.
     let out = low_pass(&out, problem.valid, sampler)?;
-    // U has no condition, so no residual over X to amplify.
+    // U alone is not asked for X, so it has no residual over X. Every other method gets the
+    // gain, so Table 1 compares them under one cleanup. Away from the keys blend's, soft-mask's
+    // and guidance's x̂₀ is mostly U's, so there it scales U's departure from X.
     let out = shape_at_keys(&out, (!matches!(method, MethodParams::Prior)).then_some(&x_cond), problem, sampler)?;
     let out = if sampler.foot_lock { lock_feet_in_window(norm, &out, problem.valid, sampler)? } else { out };
     let out = constrain(out)?;
@@ -507,7 +534,7 @@ fn shape_at_keys(x: &Tensor, x_cond: Option<&Tensor>, problem: &WindowProblem, s
     }
     if let Some(x_cond) = x_cond.filter(|_| gain != 1.0) {
         let x = x_cond.flatten_all()?.to_vec1::<f32>()?;
-        amplify_detail(&mut rows[..valid], &x[..valid], &nearness, gain);
+        amplify_detail(&mut rows[..valid], &x[..valid], &gain_fade(problem, problem.valid), gain);
     }
     Ok(Tensor::from_vec(rows, (1, frames, dim), x.device())?)
 }

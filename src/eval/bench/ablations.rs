@@ -80,9 +80,11 @@ struct AblationConfig {
 /// The ablation's configurations: interval N ∈ [`ABLATION_INTERVALS`] on 50-step DDIM, N = 100 on
 /// the 1000-step DDPM sampler, and the running blend at the default interval; each at c = 0.5
 /// and 0.85. (The anchored default, N = 5 on DDIM, doubles as the fast side of fast-vs-DDPM.)
-fn ablation_configs(ground_fix: bool, prior: &Prior) -> Vec<AblationConfig> {
+/// Every configuration takes `base`'s ground fix and cleanup stages.
+fn ablation_configs(base: &SamplerConfig, prior: &Prior) -> Vec<AblationConfig> {
     let mut out = Vec::new();
-    let ddim = |n: usize| SamplerConfig { refine_every: n, ground_fix, ..SamplerConfig::fast() };
+    let fast = SamplerConfig::fast().with_cleanup_of(base);
+    let ddim = |n: usize| SamplerConfig { refine_every: n, ..fast };
     let anchored = MethodParams::Refine { running: false };
     for c in ABLATION_TOLERANCES {
         for n in ABLATION_INTERVALS {
@@ -95,8 +97,7 @@ fn ablation_configs(ground_fix: bool, prior: &Prior) -> Vec<AblationConfig> {
                 interval_of_1000: n * 1000 / 50,
             });
         }
-        let mut paper = SamplerConfig::paper();
-        paper.ground_fix = ground_fix;
+        let paper = SamplerConfig::paper().with_cleanup_of(base);
         let t = prior.schedule.timesteps();
         out.push(AblationConfig {
             label: format!("ddpm{t} N={} c={c}", paper.refine_every),
@@ -106,7 +107,6 @@ fn ablation_configs(ground_fix: bool, prior: &Prior) -> Vec<AblationConfig> {
             group: "ddpm",
             interval_of_1000: paper.refine_every * 1000 / t.max(1),
         });
-        let fast = SamplerConfig { ground_fix, ..SamplerConfig::fast() };
         out.push(AblationConfig {
             label: format!("ddim50 N={} running c={c}", fast.refine_every),
             method: MethodParams::Refine { running: true },
@@ -132,12 +132,12 @@ pub fn run_ablations(opts: &BenchOptions, clips: usize) -> Result<AblationReport
 }
 
 /// The ablations on given clips; writes `STEM.md`, `STEM.json` and `STEM.png` (FID against
-/// seconds per clip). `opts.sampler.ground_fix` applies; its kind, steps and interval are the
-/// ablation's own.
+/// seconds per clip). `opts.sampler`'s ground fix and cleanup stages apply; its kind, steps and
+/// interval are the ablation's own.
 pub fn run_ablations_with(opts: &BenchOptions, prior: &Prior, encoder: &MotionEncoder, clips: &[Vec<f32>]) -> Result<AblationReport> {
     check_inputs(prior, encoder, clips.iter().map(|c| c.as_slice()))?;
     let cases = make_cases(clips, opts.seed);
-    let configs = ablation_configs(opts.sampler.ground_fix, prior);
+    let configs = ablation_configs(&opts.sampler, prior);
     let evals: Vec<EvalConfig> = configs.iter().map(|c| EvalConfig::model(c.label.clone(), c.method, Some(c.c), c.sampler)).collect();
     let runs = evaluate(prior, encoder, &cases, &evals, opts.seed, opts.threads, &opts.progress)?;
     let real = RealSet::new(encoder, &cases)?;

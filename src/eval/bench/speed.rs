@@ -11,7 +11,7 @@ use serde::{Deserialize, Serialize};
 
 use super::cases::{make_cases, write_case, KeyTolerance};
 use super::clips::real_clips;
-use crate::detail::{self, DetailOptions, Shot};
+use crate::detail::{self, DetailOptions, DetailRequest, Shot};
 use crate::model::refine::SamplerSummary;
 use crate::model::refine::{MethodParams, SamplerConfig};
 use crate::model::Prior;
@@ -59,8 +59,8 @@ fn stats(sampler: SamplerSummary, mut t: Vec<f64>) -> SpeedStats {
 
 /// Wall time of [`detail::detail`] (refine, the file's sidecar tolerances) on one blocking file:
 /// `reps` runs with the fast sampler (after one untimed warm-up) and `max(1, reps / 4)` with the
-/// 1000-step DDPM sampler; seeds 0, 1, ...
-pub fn speed_bench(prior: &Prior, shot_path: &Path, reps: usize) -> Result<SpeedReport> {
+/// 1000-step DDPM sampler, both under `cleanup`'s cleanup settings; seeds 0, 1, ...
+pub fn speed_bench(prior: &Prior, shot_path: &Path, reps: usize, cleanup: &DetailRequest) -> Result<SpeedReport> {
     let shot = Shot::open(shot_path)?;
     let reps = reps.max(1);
     let time = |sampler: SamplerConfig, n: usize, warmup: bool| -> Result<Vec<f64>> {
@@ -81,8 +81,9 @@ pub fn speed_bench(prior: &Prior, shot_path: &Path, reps: usize) -> Result<Speed
         }
         Ok(out)
     };
-    let fast = SamplerConfig::fast();
-    let paper = SamplerConfig::paper();
+    let (mut fast, mut paper) = (SamplerConfig::fast(), SamplerConfig::paper());
+    cleanup.apply_cleanup(&mut fast);
+    cleanup.apply_cleanup(&mut paper);
     let fast_stats = stats(SamplerSummary::of(&fast, prior.schedule.timesteps()), time(fast, reps, true)?);
     let paper_stats = stats(SamplerSummary::of(&paper, prior.schedule.timesteps()), time(paper, (reps / 4).max(1), false)?);
     let frames = shot.bvh.num_frames();
@@ -147,7 +148,7 @@ pub struct SpeedMarkdown {
 
 /// The speed benchmark as markdown: the model's forward and training step against this
 /// machine's matmul throughput, and detailing a 3 s synthetic blocking from held-out mocap.
-pub fn speed_markdown(model_dir: &Path, cache: &Path, data: Option<&Path>) -> Result<SpeedMarkdown> {
+pub fn speed_markdown(model_dir: &Path, cache: &Path, data: Option<&Path>, cleanup: &DetailRequest) -> Result<SpeedMarkdown> {
     let prior = Prior::load(model_dir)?;
     let cfg = prior.model.config().clone();
     let single = crate::train::measure_speed(&cfg, 50, 0)?;
@@ -158,7 +159,7 @@ pub fn speed_markdown(model_dir: &Path, cache: &Path, data: Option<&Path>) -> Re
     let case = make_cases(&clips.windows(), 0).remove(0);
     let dir = std::env::temp_dir().join(format!("unblock-speed-{}", std::process::id()));
     let shot = write_case(&case, &dir, "speed_case", KeyTolerance::DETAIL_DEFAULTS, Some(0))?;
-    let report = speed_bench(&prior, &shot, 15)?;
+    let report = speed_bench(&prior, &shot, 15, cleanup)?;
     let _ = std::fs::remove_dir_all(&dir);
     let mut md = String::new();
     md.push_str("## Model\n\n| | value |\n|---|---|\n");
