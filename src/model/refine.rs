@@ -472,11 +472,10 @@ pub fn sample_window(
         SamplerKind::Ddpm => diffusion::ddpm_sample(sched, x_start, sched.timesteps() - 1, rng, &mut denoise)?,
     };
     // Smoothed before the exact constraints, so imposed keys and carried frames stay exact.
-    let out = low_pass(&out, problem.valid, sampler)?;
     // U alone is not asked for X, so it has no residual over X. Every other method gets the
     // gain, so Table 1 compares them under one cleanup. Away from the keys blend's, soft-mask's
     // and guidance's x̂₀ is mostly U's, so there it scales U's departure from X.
-    let out = shape_at_keys(&out, (!matches!(method, MethodParams::Prior)).then_some(&x_cond), problem, sampler)?;
+    let out = low_pass_and_shape(&out, (!matches!(method, MethodParams::Prior)).then_some(&x_cond), problem, sampler)?;
     let out = if sampler.foot_lock { lock_feet_in_window(norm, &out, problem.valid, sampler)? } else { out };
     let out = constrain(out)?;
     let mut rows = raw(norm, &out)?;
@@ -485,19 +484,6 @@ pub fn sample_window(
         orthonormalize_row(row);
     }
     Ok(SampledWindow { features: rows, refined_keys: refined })
-}
-
-/// The sampler's low-passes on the first `valid` frames of `x` [1, frames, dim]
-/// ([`low_pass_rows`]). On normalised features: normalisation is affine per feature, so this is
-/// the same filter as on raw values; rows are re-orthonormalised later.
-fn low_pass(x: &Tensor, valid: usize, sampler: &SamplerConfig) -> Result<Tensor> {
-    if sampler.root_path_hz.is_none() && sampler.rotation_hz.is_none() && sampler.trunk_hz.is_none() {
-        return Ok(x.clone());
-    }
-    let (_, frames, dim) = x.dims3()?;
-    let mut rows = x.flatten_all()?.to_vec1::<f32>()?;
-    low_pass_rows(&mut rows[..valid * dim], sampler);
-    Ok(Tensor::from_vec(rows, (1, frames, dim), x.device())?)
 }
 
 /// The sampler's low-passes on feature rows [frames × FEATURE_DIM] at the model rate: the root's
@@ -518,23 +504,22 @@ pub fn low_pass_rows(rows: &mut [f32], sampler: &SamplerConfig) {
     }
 }
 
-/// Key softening, then the detail gain over the condition `x_cond` when there is one, on the
-/// first `problem.valid` frames of the normalised window `x` [1, frames, dim] ([`key_shaping`]).
-fn shape_at_keys(x: &Tensor, x_cond: Option<&Tensor>, problem: &WindowProblem, sampler: &SamplerConfig) -> Result<Tensor> {
-    let gain = x_cond.map_or(1.0, |_| sampler.detail_gain);
-    if sampler.key_soften_hz.is_none() && gain == 1.0 {
-        return Ok(x.clone());
-    }
+/// On the first `problem.valid` frames of the normalised window `x` [1, frames, dim], in one
+/// pass: the sampler's low-passes ([`low_pass_rows`]), key softening, then the detail gain over
+/// the condition `x_cond` when there is one ([`key_shaping`]). Normalisation is affine per
+/// feature, so these are the same filters and blends as on raw values; rows are
+/// re-orthonormalised later.
+fn low_pass_and_shape(x: &Tensor, x_cond: Option<&Tensor>, problem: &WindowProblem, sampler: &SamplerConfig) -> Result<Tensor> {
     let (_, frames, dim) = x.dims3()?;
     let valid = problem.valid * dim;
     let mut rows = x.flatten_all()?.to_vec1::<f32>()?;
-    let nearness = key_nearness(problem, problem.valid);
+    low_pass_rows(&mut rows[..valid], sampler);
     if let Some(hz) = sampler.key_soften_hz {
-        soften_keys(&mut rows[..valid], &nearness, hz);
+        soften_keys(&mut rows[..valid], &key_nearness(problem, problem.valid), hz);
     }
-    if let Some(x_cond) = x_cond.filter(|_| gain != 1.0) {
+    if let Some(x_cond) = x_cond.filter(|_| sampler.detail_gain != 1.0) {
         let x = x_cond.flatten_all()?.to_vec1::<f32>()?;
-        amplify_detail(&mut rows[..valid], &x[..valid], &gain_fade(problem, problem.valid), gain);
+        amplify_detail(&mut rows[..valid], &x[..valid], &gain_fade(problem, problem.valid), sampler.detail_gain);
     }
     Ok(Tensor::from_vec(rows, (1, frames, dim), x.device())?)
 }
