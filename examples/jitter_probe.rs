@@ -13,6 +13,7 @@ use std::path::{Path, PathBuf};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use unblock::eval::bench::{defaults_label, make_cases, real_clips, ClipGroup, KeyTolerance};
+use unblock::model::cleanup::Cleanup;
 use unblock::model::refine::{self, MethodParams, SamplerConfig};
 use unblock::model::Prior;
 use unblock::motion::features::{self, MODEL_FPS};
@@ -98,19 +99,8 @@ fn main() -> anyhow::Result<()> {
     let rows: Vec<(&str, Option<SamplerConfig>)> = vec![
         ("real", None),
         ("default", Some(full)),
-        ("no lock", Some(SamplerConfig { foot_lock: false, ..full })),
-        (
-            "sampled",
-            Some(SamplerConfig {
-                root_path_hz: None,
-                rotation_hz: None,
-                trunk_hz: None,
-                key_soften_hz: None,
-                detail_gain: 1.0,
-                foot_lock: false,
-                ..full
-            }),
-        ),
+        ("no lock", Some(SamplerConfig { cleanup: Cleanup { foot_lock: false, ..full.cleanup }, ..full })),
+        ("sampled", Some(SamplerConfig { cleanup: Cleanup::OFF, ..full })),
     ];
     let mut tallies = Vec::new();
     for (_, sampler) in &rows {
@@ -162,22 +152,22 @@ fn main() -> anyhow::Result<()> {
         println!("{:>9}: {}   {:.2}", CANONICAL[j].name, v.join(" "), tallies[1].speed_by_joint[j] / tallies[0].speed_by_joint[j]);
     }
 
-    let off = SamplerConfig { root_path_hz: None, rotation_hz: None, trunk_hz: None, ..full };
+    let (full, off) = (full.cleanup, Cleanup::OFF);
     let filters = [
-        ("root path", SamplerConfig { root_path_hz: full.root_path_hz, ..off }),
-        ("rotations", SamplerConfig { rotation_hz: full.rotation_hz, ..off }),
-        ("trunk", SamplerConfig { trunk_hz: full.trunk_hz, ..off }),
-        ("all three", SamplerConfig { foot_lock: false, ..full }),
+        ("root path", Cleanup { root_path_hz: full.root_path_hz, ..off }),
+        ("rotations", Cleanup { rotation_hz: full.rotation_hz, ..off }),
+        ("trunk", Cleanup { trunk_hz: full.trunk_hz, ..off }),
+        ("all three", Cleanup { foot_lock: false, ..full }),
     ];
     println!("\nthe low-passes on the real clips: rms (max) change, and the clips' Jitter before -> after");
     println!("{:>10}  {:>14} {:>14} {:>14} {:>14}  jitter", "", "root x,z cm", "root y cm", "hips deg", "joints cm");
-    for (name, sampler) in filters {
+    for (name, cleanup) in filters {
         let mut moved = [Moved::default(); 4];
         let (mut before, mut after) = (0.0, 0.0);
         for case in &cases {
             let real = features::from_features(&case.clip, MODEL_FPS, [0.0, 0.0]);
             let mut rows = case.clip.clone();
-            refine::low_pass_rows(&mut rows, &sampler);
+            refine::low_pass_rows(&mut rows, &cleanup);
             rows.chunks_mut(features::FEATURE_DIM).for_each(refine::orthonormalize_row);
             let filtered = features::from_features(&rows, MODEL_FPS, [0.0, 0.0]);
             for f in 0..real.len() {

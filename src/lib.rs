@@ -16,6 +16,8 @@
 //!   - [`model::diffusion`]: noise schedule and sampler steps.
 //!   - [`model::refine`]: sampling a window: constraint refinement and the method dispatch.
 //!   - [`model::baselines`]: output blending, soft masks, guidance and imputation baselines.
+//!   - [`model::cleanup`]: the settings of the stages run on each sampled window, their defaults and why.
+//!   - [`model::key_shaping`]: two of those stages, key softening and the detail gain.
 //! - [`detail`]: one shot in, a BVH and a report out.
 //!   - [`detail::sidecar`]: the optional `shot.toml` beside a blocking file.
 //!   - [`detail::sidecar_edit`]: sidecar edits that keep the user's comments and layout (the dashboard's saves).

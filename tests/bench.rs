@@ -456,7 +456,7 @@ fn ablations_write_table_json_and_plot() {
 fn speed_bench_times_both_samplers() {
     let fx = fixture();
     let shot = Path::new(env!("CARGO_MANIFEST_DIR")).join("samples/kick.bvh");
-    let r = speed_bench(&fx.prior, &shot, 2, &unblock::detail::DetailRequest::default()).unwrap();
+    let r = speed_bench(&fx.prior, &shot, 2, &unblock::model::cleanup::Cleanup::default()).unwrap();
     assert_eq!((r.fast.reps, r.paper.reps), (2, 1));
     assert!(r.fast.min_s > 0.0 && r.fast.min_s <= r.fast.median_s && r.fast.median_s <= r.fast.max_s);
     assert_eq!(r.paper.sampler.kind, "ddpm");
@@ -690,7 +690,7 @@ fn smoke_on_the_project_data() {
     println!("{}", r.markdown);
     let case = synthetic_case(&clips[0].window, &mut case_rng(0, 0));
     let path = write_case(&case, dir.path(), "case0", KeyTolerance::DETAIL_DEFAULTS, Some(0)).unwrap();
-    let s = speed_bench(&prior, &path, 3, &unblock::detail::DetailRequest::default()).unwrap();
+    let s = speed_bench(&prior, &path, 3, &unblock::model::cleanup::Cleanup::default()).unwrap();
     println!("{}", s.markdown);
     let out = Path::new(env!("CARGO_MANIFEST_DIR")).join("target/bench-smoke");
     let opts = BenchOptions { out_stem: out.join("ablation"), ..opts };

@@ -7,6 +7,7 @@ use std::process::{Command, Output};
 
 use unblock::detail::{self, DetailOptions, Shot};
 use unblock::model::progress::Silent;
+use unblock::model::cleanup::Cleanup;
 use unblock::model::refine::{MethodParams, SamplerConfig};
 use unblock::model::Prior;
 use unblock::motion::bvh::Bvh;
@@ -824,7 +825,8 @@ fn the_detail_gain_moves_the_upper_body_and_leaves_the_root_hips_and_legs() {
     let prior = prior(model.path());
     let shot = Shot::open(&sample("kick.bvh")).unwrap();
     let run = |gain: f32| {
-        let sampler = SamplerConfig { steps: 4, refine_every: 2, detail_gain: gain, ..SamplerConfig::fast() };
+        let fast = SamplerConfig::fast();
+        let sampler = SamplerConfig { steps: 4, refine_every: 2, cleanup: Cleanup { detail_gain: gain, ..fast.cleanup }, ..fast };
         let o = DetailOptions { sampler, ..opts(MethodParams::Refine { running: false }, 3) };
         detail::detail(&prior, &shot, &o, &mut Silent).unwrap().model_rate
     };
@@ -845,34 +847,34 @@ fn the_detail_gain_moves_the_upper_body_and_leaves_the_root_hips_and_legs() {
 
 #[test]
 fn the_detail_gain_comes_from_the_flag_over_the_sidecar_over_the_default() {
-    use unblock::detail::DetailRequest;
+    use unblock::detail::{CleanupRequest, DetailRequest};
     use unblock::model::key_shaping::DETAIL_GAIN;
     let dir = tempfile::tempdir().unwrap();
     let input = dir.path().join("kick.bvh");
     std::fs::copy(sample("kick.bvh"), &input).unwrap();
-    let gain = |request: DetailRequest| DetailOptions::resolve(&Shot::open(&input).unwrap(), &request).unwrap().sampler.detail_gain;
+    let gain = |request: DetailRequest| DetailOptions::resolve(&Shot::open(&input).unwrap(), &request).unwrap().sampler.cleanup.detail_gain;
     assert_eq!(gain(DetailRequest::default()), DETAIL_GAIN);
     std::fs::write(dir.path().join("kick.toml"), "[sampler]\ndetail_gain = 1.2\n").unwrap();
     assert_eq!(gain(DetailRequest::default()), 1.2);
-    assert_eq!(gain(DetailRequest { detail_gain: Some(1.0), ..DetailRequest::default() }), 1.0);
+    assert_eq!(gain(DetailRequest { cleanup: CleanupRequest { detail_gain: Some(1.0), ..Default::default() }, ..DetailRequest::default() }), 1.0);
 }
 
 #[test]
 fn cleanup_cut_offs_resolve_0_turns_one_off_and_past_nyquist_is_refused() {
-    use unblock::detail::{DetailError, DetailRequest};
+    use unblock::detail::{CleanupRequest, DetailError, DetailRequest};
     use unblock::model::key_shaping::{DETAIL_GAIN, KEY_SOFTEN_HZ};
-    use unblock::model::refine::{LEG_HZ, ROTATION_HZ, TRUNK_HZ};
+    use unblock::model::cleanup::{LEG_HZ, ROTATION_HZ, TRUNK_HZ};
     let shot = Shot::open(&sample("kick.bvh")).unwrap();
-    let resolved = |r: DetailRequest| DetailOptions::resolve(&shot, &r).map(|o| o.sampler);
-    let defaults = resolved(DetailRequest::default()).unwrap();
+    let resolved = |cleanup: CleanupRequest| DetailOptions::resolve(&shot, &DetailRequest { cleanup, ..DetailRequest::default() }).map(|o| o.sampler.cleanup);
+    let defaults = resolved(CleanupRequest::default()).unwrap();
     assert_eq!((defaults.rotation_hz, defaults.trunk_hz, defaults.leg_hz), (Some(ROTATION_HZ), Some(TRUNK_HZ), Some(LEG_HZ)));
     assert_eq!((defaults.key_soften_hz, defaults.detail_gain), (Some(KEY_SOFTEN_HZ), DETAIL_GAIN));
-    let set = resolved(DetailRequest {
+    let set = resolved(CleanupRequest {
         trunk_hz: Some(0.0),
         leg_hz: Some(3.5),
         key_soften_hz: Some(0.0),
         detail_gain: Some(1.0),
-        ..DetailRequest::default()
+        ..CleanupRequest::default()
     })
     .unwrap();
     assert_eq!(
@@ -880,12 +882,12 @@ fn cleanup_cut_offs_resolve_0_turns_one_off_and_past_nyquist_is_refused() {
         (None, Some(3.5), Some(ROTATION_HZ), None, 1.0)
     );
     for (setting, request, range) in [
-        ("leg_hz", DetailRequest { leg_hz: Some(10.0), ..DetailRequest::default() }, "[0, 10)"),
-        ("trunk_hz", DetailRequest { trunk_hz: Some(-1.0), ..DetailRequest::default() }, "[0, 10)"),
-        ("root_path_hz", DetailRequest { root_path_hz: Some(f64::NAN), ..DetailRequest::default() }, "[0, 10)"),
-        ("key_soften_hz", DetailRequest { key_soften_hz: Some(12.0), ..DetailRequest::default() }, "[0, 10)"),
-        ("detail_gain", DetailRequest { detail_gain: Some(4.0), ..DetailRequest::default() }, "[0, 3]"),
-        ("detail_gain", DetailRequest { detail_gain: Some(f32::NAN), ..DetailRequest::default() }, "[0, 3]"),
+        ("leg_hz", CleanupRequest { leg_hz: Some(10.0), ..CleanupRequest::default() }, "[0, 10)"),
+        ("trunk_hz", CleanupRequest { trunk_hz: Some(-1.0), ..CleanupRequest::default() }, "[0, 10)"),
+        ("root_path_hz", CleanupRequest { root_path_hz: Some(f64::NAN), ..CleanupRequest::default() }, "[0, 10)"),
+        ("key_soften_hz", CleanupRequest { key_soften_hz: Some(12.0), ..CleanupRequest::default() }, "[0, 10)"),
+        ("detail_gain", CleanupRequest { detail_gain: Some(4.0), ..CleanupRequest::default() }, "[0, 3]"),
+        ("detail_gain", CleanupRequest { detail_gain: Some(f32::NAN), ..CleanupRequest::default() }, "[0, 3]"),
     ] {
         match resolved(request) {
             Err(DetailError::Options { setting: s, message }) => {
@@ -895,4 +897,25 @@ fn cleanup_cut_offs_resolve_0_turns_one_off_and_past_nyquist_is_refused() {
             other => panic!("{setting}: {other:?}"),
         }
     }
+}
+
+#[test]
+fn the_cleanup_flags_help_gives_the_defaults_the_sampler_uses() {
+    use unblock::model::cleanup::Cleanup;
+    let d = Cleanup::default();
+    let help = stdout(&unblock(&["detail", "--help"]));
+    // clap wraps long help; the paragraphs are compared with their line breaks joined.
+    let help = help.split_whitespace().collect::<Vec<_>>().join(" ");
+    for (flag, default) in [
+        ("--root-path-hz", d.root_path_hz),
+        ("--rotation-hz", d.rotation_hz),
+        ("--trunk-hz", d.trunk_hz),
+        ("--leg-hz", d.leg_hz),
+        ("--key-soften-hz", d.key_soften_hz),
+    ] {
+        let text = &help[help.find(&format!("{flag} <")).unwrap_or_else(|| panic!("{flag} missing from the help"))..];
+        let paragraph = &text[..text[2..].find(" --").map_or(text.len(), |i| i + 2)];
+        assert!(paragraph.contains(&format!("default {})", default.unwrap())), "{paragraph}");
+    }
+    assert!(help.contains(&format!("else {}; at most {}", d.detail_gain, unblock::model::key_shaping::MAX_DETAIL_GAIN)), "{help}");
 }

@@ -2,7 +2,8 @@
 //! joint's rotation and the legs' after the foot lock, and which feature columns each of the
 //! sampler's low-passes touches.
 
-use unblock::model::refine::{lock_feet_and_smooth_legs, low_pass_rows, SamplerConfig};
+use unblock::model::cleanup::Cleanup;
+use unblock::model::refine::{lock_feet_and_smooth_legs, low_pass_rows};
 use unblock::motion::features::{rot_offset, FEATURE_DIM};
 use unblock::motion::filter::low_pass;
 use unblock::motion::skeleton::{index_of, LEG_JOINTS, NUM_JOINTS};
@@ -84,18 +85,18 @@ fn each_sampler_low_pass_filters_its_own_columns() {
     let frames = 60;
     let mut noise = noise_source();
     let noisy: Vec<f32> = (0..frames * FEATURE_DIM).map(|_| noise() as f32).collect();
-    let off = SamplerConfig { root_path_hz: None, rotation_hz: None, trunk_hz: None, ..SamplerConfig::fast() };
+    let off = Cleanup { root_path_hz: None, rotation_hz: None, trunk_hz: None, ..Cleanup::default() };
     let hips = rot_offset(0);
-    let cases: [(SamplerConfig, Vec<usize>); 3] = [
-        (SamplerConfig { root_path_hz: Some(2.0), ..off }, vec![0, 2]),
-        (SamplerConfig { trunk_hz: Some(4.0), ..off }, std::iter::once(1).chain(hips..hips + 6).collect()),
-        (SamplerConfig { rotation_hz: Some(8.0), ..off }, (hips..FEATURE_DIM).collect()),
+    let cases: [(Cleanup, Vec<usize>); 3] = [
+        (Cleanup { root_path_hz: Some(2.0), ..off }, vec![0, 2]),
+        (Cleanup { trunk_hz: Some(4.0), ..off }, std::iter::once(1).chain(hips..hips + 6).collect()),
+        (Cleanup { rotation_hz: Some(8.0), ..off }, (hips..FEATURE_DIM).collect()),
     ];
-    for (sampler, filtered) in cases {
+    for (cleanup, filtered) in cases {
         let mut rows = noisy.clone();
-        low_pass_rows(&mut rows, &sampler);
+        low_pass_rows(&mut rows, &cleanup);
         // White noise at 20 fps: an 8 Hz cut-off takes 26–61 % of a 60-frame column's jerk off.
-        assert_only_smoothed(&noisy, &rows, &filtered, 0.8, &format!("{sampler:?}"));
+        assert_only_smoothed(&noisy, &rows, &filtered, 0.8, &format!("{cleanup:?}"));
     }
     // Nothing on: nothing changes.
     let mut rows = noisy.clone();
@@ -118,8 +119,8 @@ fn the_legs_low_pass_after_the_foot_lock_touches_only_the_legs() {
             }
         }
     }
-    let locked_only = SamplerConfig { leg_hz: None, ..SamplerConfig::fast() };
-    let smoothed = SamplerConfig { leg_hz: Some(5.0), ..SamplerConfig::fast() };
+    let locked_only = Cleanup { leg_hz: None, ..Cleanup::default() };
+    let smoothed = Cleanup { leg_hz: Some(5.0), ..Cleanup::default() };
     let (mut a, mut b) = (trembling.clone(), trembling.clone());
     lock_feet_and_smooth_legs(&mut a, &locked_only);
     lock_feet_and_smooth_legs(&mut b, &smoothed);

@@ -7,13 +7,13 @@ use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
 use anyhow::Result;
-use unblock::detail::DetailRequest;
+use unblock::detail::CleanupRequest;
 use unblock::eval::bench::{self, BenchProgress, ProbeOptions, PROBE_TIMESTEPS};
+use unblock::model::cleanup::Cleanup;
 use unblock::model::method::SamplerKind;
 use unblock::model::refine::SamplerConfig;
 use unblock::model::Progress;
 
-use crate::cli::detail::CleanupArgs;
 use crate::cli::progress::Bar;
 
 /// The paper's Table 1 on synthetic blocking from held-out mocap (or --ablations, --speed, --denoiser).
@@ -37,7 +37,7 @@ pub struct BenchArgs {
     #[arg(long, value_enum, default_value = "ddim")]
     pub sampler: SamplerKind,
     #[command(flatten)]
-    pub cleanup: CleanupArgs,
+    pub cleanup: CleanupRequest,
     /// Run the ablations (refinement interval, anchored vs running, fast vs 1000-step) instead.
     #[arg(long, conflicts_with_all = ["speed", "denoiser"])]
     pub ablations: bool,
@@ -80,18 +80,18 @@ impl BenchArgs {
         self.out.clone().unwrap_or_else(|| Path::new("bench").join(mode))
     }
 
-    /// The cleanup flags as a request, refused (naming the flag) where `detail` would refuse them.
-    fn cleanup(&self) -> Result<DetailRequest> {
-        let request = self.cleanup.over(DetailRequest::default());
-        request.validate().map_err(super::detail::flag_error)?;
-        Ok(request)
+    /// The cleanup flags over the defaults, refused (naming the flag) where `detail` would
+    /// refuse them.
+    fn cleanup(&self) -> Result<Cleanup> {
+        self.cleanup.validate().map_err(super::detail::flag_error)?;
+        let mut cleanup = Cleanup::default();
+        self.cleanup.apply(&mut cleanup);
+        Ok(cleanup)
     }
 
     /// The `--sampler` family's defaults under the cleanup flags.
     fn sampler(&self) -> Result<SamplerConfig> {
-        let mut sampler = SamplerConfig::of_kind(self.sampler);
-        self.cleanup()?.apply_cleanup(&mut sampler);
-        Ok(sampler)
+        Ok(SamplerConfig { cleanup: self.cleanup()?, ..SamplerConfig::of_kind(self.sampler) })
     }
 
     fn options(&self, progress: BenchProgress) -> Result<bench::BenchOptions> {

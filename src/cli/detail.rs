@@ -5,7 +5,7 @@ use std::time::Duration;
 
 use anyhow::Result;
 use unblock::detail::blocking::KeySpec;
-use unblock::detail::{self, DetailError, DetailOptions, DetailRequest, Shot};
+use unblock::detail::{self, CleanupRequest, DetailError, DetailOptions, DetailRequest, Shot};
 use unblock::model::method::{Method, SamplerKind};
 use unblock::model::Prior;
 
@@ -57,7 +57,7 @@ pub struct DetailArgs {
     #[arg(long)]
     pub keys: Option<KeySpec>,
     #[command(flatten)]
-    pub cleanup: CleanupArgs,
+    pub cleanup: CleanupRequest,
     /// Output frame rate (default: the input's, or 30 for a key export below 10 fps).
     #[arg(long)]
     pub fps: Option<f64>,
@@ -66,55 +66,9 @@ pub struct DetailArgs {
     pub model: Option<PathBuf>,
 }
 
-/// The cleanup stages' flags, shared by `detail` and `bench`.
-#[derive(clap::Args)]
-pub struct CleanupArgs {
-    /// Leave the feet where the model put them (no pinning of floor contacts).
-    #[arg(long)]
-    pub no_foot_lock: bool,
-    /// Low-pass cut-off of the root's horizontal path in Hz (0: as sampled; default 2).
-    #[arg(long)]
-    pub root_path_hz: Option<f64>,
-    /// Low-pass cut-off of the joint rotations in Hz (0: as sampled; default 6).
-    #[arg(long)]
-    pub rotation_hz: Option<f64>,
-    /// Low-pass cut-off of the trunk (root height, hips' rotation) in Hz (0: as the rotation
-    /// low-pass left it; default 4).
-    #[arg(long)]
-    pub trunk_hz: Option<f64>,
-    /// Low-pass cut-off of the legs' rotations after the foot lock in Hz (0: as the lock's IK
-    /// left them; default 4).
-    #[arg(long)]
-    pub leg_hz: Option<f64>,
-    /// Low-pass cut-off the output is blended towards near each key, against the kink of the
-    /// keys' linear interpolation, in Hz (0: off; default 4).
-    #[arg(long)]
-    pub key_soften_hz: Option<f64>,
-    /// Factor on the motion the model adds between the keys: 1 leaves it as the model made it,
-    /// more is livelier, less is closer to the keys' interpolation (default 1.5, at most 3).
-    #[arg(long)]
-    pub detail_gain: Option<f32>,
-}
-
-impl CleanupArgs {
-    /// `request` with these flags' settings.
-    pub fn over(&self, request: DetailRequest) -> DetailRequest {
-        DetailRequest {
-            no_foot_lock: self.no_foot_lock,
-            root_path_hz: self.root_path_hz,
-            rotation_hz: self.rotation_hz,
-            trunk_hz: self.trunk_hz,
-            leg_hz: self.leg_hz,
-            key_soften_hz: self.key_soften_hz,
-            detail_gain: self.detail_gain,
-            ..request
-        }
-    }
-}
-
 impl DetailArgs {
     fn request(&self) -> DetailRequest {
-        self.cleanup.over(DetailRequest {
+        DetailRequest {
             method: self.method,
             tolerance: self.tolerance,
             seed: self.seed,
@@ -126,8 +80,8 @@ impl DetailArgs {
             softmask_width: self.width,
             no_ground_fix: self.no_ground_fix,
             fps: self.fps,
-            ..DetailRequest::default()
-        })
+            cleanup: self.cleanup,
+        }
     }
 }
 

@@ -9,5 +9,5 @@ pub mod sidecar;
 pub mod sidecar_edit;
 
 pub use error::DetailError;
-pub use options::{DetailOptions, DetailRequest};
+pub use options::{CleanupRequest, DetailOptions, DetailRequest};
 pub use pipeline::*;

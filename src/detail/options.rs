@@ -11,7 +11,8 @@ use crate::detail::sidecar::Sidecar;
 use crate::detail::Shot;
 use crate::model::key_shaping::MAX_DETAIL_GAIN;
 use crate::model::method::{Method, SamplerKind};
-use crate::model::refine::{low_pass_cutoff, MethodParams, SamplerConfig};
+use crate::model::cleanup::{low_pass_cutoff, Cleanup};
+use crate::model::refine::{MethodParams, SamplerConfig};
 use crate::motion::features::MODEL_FPS;
 
 /// Overrides as typed (every field optional: unset means "the sidecar's, else the default").
@@ -35,34 +36,98 @@ pub struct DetailRequest {
     /// export below [`KEY_EXPORT_FPS`]).
     #[serde(default)]
     pub fps: Option<f64>,
-    /// Cut-off (Hz) of the root path's low-pass; 0 turns it off
-    /// (default [`crate::model::refine::ROOT_PATH_HZ`]).
+    /// The cleanup stages' overrides.
+    #[serde(flatten)]
+    pub cleanup: CleanupRequest,
+}
+
+/// Overrides of the cleanup stages ([`Cleanup`]): the flags `detail` and `bench` share (each
+/// unset one keeps the default) and the daemon's request. Serialised inline in
+/// [`DetailRequest`], whose JSON the watcher hashes.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize, clap::Args)]
+pub struct CleanupRequest {
+    /// Low-pass cut-off of the root's horizontal path in Hz (0: as sampled; default 2).
+    #[arg(long)]
     #[serde(default)]
     pub root_path_hz: Option<f64>,
-    /// Cut-off (Hz) of the joint rotations' low-pass; 0 turns it off
-    /// (default [`crate::model::refine::ROTATION_HZ`]).
+    /// Low-pass cut-off of the joint rotations in Hz (0: as sampled; default 6).
+    #[arg(long)]
     #[serde(default)]
     pub rotation_hz: Option<f64>,
-    /// Cut-off (Hz) of the trunk's low-pass (root height, hips' rotation); 0 turns it off
-    /// (default [`crate::model::refine::TRUNK_HZ`]).
+    /// Low-pass cut-off of the trunk (root height, hips' rotation) in Hz (0: as the rotation
+    /// low-pass left it; default 4).
+    #[arg(long)]
     #[serde(default)]
     pub trunk_hz: Option<f64>,
-    /// Leave feet sliding where the model put them (no contact pinning).
+    /// Leave the feet where the model put them (no pinning of floor contacts).
+    #[arg(long)]
     #[serde(default)]
     pub no_foot_lock: bool,
-    /// Cut-off (Hz) of the legs' low-pass after the foot lock; 0 turns it off
-    /// (default [`crate::model::refine::LEG_HZ`]).
+    /// Low-pass cut-off of the legs' rotations after the foot lock in Hz (0: as the lock's IK
+    /// left them; default 4).
+    #[arg(long)]
     #[serde(default)]
     pub leg_hz: Option<f64>,
-    /// Cut-off (Hz) of the key softening; 0 turns it off
-    /// (default [`crate::model::key_shaping::KEY_SOFTEN_HZ`]).
+    /// Low-pass cut-off the output is blended towards near each key, against the kink of the
+    /// keys' linear interpolation, in Hz (0: off; default 4).
+    #[arg(long)]
     #[serde(default)]
     pub key_soften_hz: Option<f64>,
-    /// Factor on the motion R adds between the keys; 1 leaves it as R made it
-    /// (default: the sidecar's `[sampler] detail_gain`, else
-    /// [`crate::model::key_shaping::DETAIL_GAIN`]).
+    /// Factor on the motion the model adds between the keys: 1 leaves it as the model made it,
+    /// more is livelier, less is closer to the keys' interpolation (default: the sidecar's
+    /// `[sampler] detail_gain`, else 1.5; at most 3).
+    #[arg(long)]
     #[serde(default)]
     pub detail_gain: Option<f32>,
+}
+
+impl CleanupRequest {
+    /// Refuses a cut-off outside [0, the model rate's Nyquist) or a gain outside [0,
+    /// [`MAX_DETAIL_GAIN`]], naming the setting.
+    pub fn validate(&self) -> Result<(), DetailError> {
+        let bad = |setting: &'static str, message: String| Err(DetailError::Options { setting, message });
+        for (setting, value) in [
+            ("root_path_hz", self.root_path_hz),
+            ("rotation_hz", self.rotation_hz),
+            ("trunk_hz", self.trunk_hz),
+            ("leg_hz", self.leg_hz),
+            ("key_soften_hz", self.key_soften_hz),
+        ] {
+            if let Some(hz) = value {
+                // The low-passes run at the model rate: at or past its Nyquist they do nothing.
+                let nyquist = MODEL_FPS / 2.0;
+                if !(hz.is_finite() && (0.0..nyquist).contains(&hz)) {
+                    return bad(
+                        setting,
+                        format!("must be a frequency in [0, {nyquist}) Hz (0: off; the model runs at {MODEL_FPS} fps), got {hz}"),
+                    );
+                }
+            }
+        }
+        if let Some(g) = self.detail_gain {
+            if !(g.is_finite() && (0.0..=MAX_DETAIL_GAIN).contains(&g)) {
+                return bad("detail_gain", format!("must be in [0, {MAX_DETAIL_GAIN}] (1: as the model made it), got {g}"));
+            }
+        }
+        Ok(())
+    }
+
+    /// These overrides over `cleanup`: the foot lock, and each cut-off they name (0: off).
+    pub fn apply(&self, cleanup: &mut Cleanup) {
+        cleanup.foot_lock = !self.no_foot_lock;
+        for (hz, cutoff) in [
+            (self.root_path_hz, &mut cleanup.root_path_hz),
+            (self.rotation_hz, &mut cleanup.rotation_hz),
+            (self.trunk_hz, &mut cleanup.trunk_hz),
+            (self.leg_hz, &mut cleanup.leg_hz),
+            (self.key_soften_hz, &mut cleanup.key_soften_hz),
+        ] {
+            if let Some(hz) = hz {
+                *cutoff = low_pass_cutoff(hz);
+            }
+        }
+        cleanup.detail_gain = self.detail_gain.unwrap_or(cleanup.detail_gain);
+    }
 }
 
 /// Output rate of a key export (one frame per key, below [`KEY_EXPORT_FPS`]) unless `--fps` says.
@@ -104,29 +169,7 @@ impl DetailRequest {
                 return bad("fps", format!("must be in [1, 1000] frames per second, got {fps}"));
             }
         }
-        for (setting, value) in [
-            ("root_path_hz", self.root_path_hz),
-            ("rotation_hz", self.rotation_hz),
-            ("trunk_hz", self.trunk_hz),
-            ("leg_hz", self.leg_hz),
-            ("key_soften_hz", self.key_soften_hz),
-        ] {
-            if let Some(hz) = value {
-                // The low-passes run at the model rate: at or past its Nyquist they do nothing.
-                let nyquist = MODEL_FPS / 2.0;
-                if !(hz.is_finite() && (0.0..nyquist).contains(&hz)) {
-                    return bad(
-                        setting,
-                        format!("must be a frequency in [0, {nyquist}) Hz (0: off; the model runs at {MODEL_FPS} fps), got {hz}"),
-                    );
-                }
-            }
-        }
-        if let Some(g) = self.detail_gain {
-            if !(g.is_finite() && (0.0..=MAX_DETAIL_GAIN).contains(&g)) {
-                return bad("detail_gain", format!("must be in [0, {MAX_DETAIL_GAIN}] (1: as the model made it), got {g}"));
-            }
-        }
+        self.cleanup.validate()?;
         for (setting, v) in [("steps", self.steps), ("refine_every", self.refine_every)] {
             if let Some(n) = v {
                 if !(1..=10_000).contains(&n) {
@@ -135,24 +178,6 @@ impl DetailRequest {
             }
         }
         Ok(())
-    }
-
-    /// The request's cleanup settings over `sampler`'s: the foot lock, and each low-pass cut-off
-    /// it names (0: off).
-    pub fn apply_cleanup(&self, sampler: &mut SamplerConfig) {
-        sampler.foot_lock = !self.no_foot_lock;
-        for (hz, cutoff) in [
-            (self.root_path_hz, &mut sampler.root_path_hz),
-            (self.rotation_hz, &mut sampler.rotation_hz),
-            (self.trunk_hz, &mut sampler.trunk_hz),
-            (self.leg_hz, &mut sampler.leg_hz),
-            (self.key_soften_hz, &mut sampler.key_soften_hz),
-        ] {
-            if let Some(hz) = hz {
-                *cutoff = low_pass_cutoff(hz);
-            }
-        }
-        sampler.detail_gain = self.detail_gain.unwrap_or(sampler.detail_gain);
     }
 }
 
@@ -169,8 +194,8 @@ impl DetailOptions {
         sampler.steps = request.steps.or(sidecar_sampler.map(|s| s.steps)).unwrap_or(sampler.steps);
         sampler.refine_every = request.refine_every.or(sidecar_sampler.map(|s| s.refine_every)).unwrap_or(sampler.refine_every);
         sampler.ground_fix = !request.no_ground_fix;
-        sampler.detail_gain = side.sampler.detail_gain;
-        request.apply_cleanup(&mut sampler);
+        sampler.cleanup.detail_gain = side.sampler.detail_gain;
+        request.cleanup.apply(&mut sampler.cleanup);
         let width_s = request.softmask_width.unwrap_or(side.sampler.softmask_width);
         let method = match method {
             Method::Refine => MethodParams::Refine { running: request.running },

@@ -346,8 +346,9 @@ fn detail_checked(prior: &Prior, shot: &Shot, opts: &DetailOptions, progress: &m
     // a seam had one anchor in each window and the cross-fade slid the foot between them
     // (samples/walk: FootSkate 0.136 → 0.106, Jitter 157 → 162, seam jitter ratio 0.92 → 0.90).
     // Not for inbetween, whose keys are imposed exactly after each window's lock.
-    let lock_whole_shot = opts.sampler.foot_lock && starts.len() > 1 && !matches!(opts.method, MethodParams::Inbetween);
-    let window_sampler = refine::SamplerConfig { foot_lock: opts.sampler.foot_lock && !lock_whole_shot, ..opts.sampler };
+    let lock_whole_shot = opts.sampler.cleanup.foot_lock && starts.len() > 1 && !matches!(opts.method, MethodParams::Inbetween);
+    let mut window_sampler = opts.sampler;
+    window_sampler.cleanup.foot_lock &= !lock_whole_shot;
     for &s in &starts {
         let valid = window.min(n - s);
         let (dx, dz) = if s == 0 { (0.0, 0.0) } else { (out[s * FEATURE_DIM], out[s * FEATURE_DIM + 2]) };
@@ -392,7 +393,7 @@ fn detail_checked(prior: &Prior, shot: &Shot, opts: &DetailOptions, progress: &m
     let sampling_s = sampling.elapsed().as_secs_f64();
 
     if lock_whole_shot {
-        refine::lock_feet_and_smooth_legs(&mut out, &opts.sampler);
+        refine::lock_feet_and_smooth_legs(&mut out, &opts.sampler.cleanup);
     }
     let mut model_rate = features::from_features(&out, MODEL_FPS, origin);
     for r in &mut model_rate.root {

@@ -3,6 +3,7 @@
 //! nothing of files.
 
 pub mod baselines;
+pub mod cleanup;
 pub mod denoiser;
 pub mod diffusion;
 pub mod key_shaping;

@@ -16,7 +16,8 @@ use rand_chacha::ChaCha8Rng;
 
 use crate::model::baselines;
 use crate::model::diffusion;
-use crate::model::key_shaping::{self, amplify_detail, gain_fade, key_nearness, soften_keys};
+use crate::model::cleanup::Cleanup;
+use crate::model::key_shaping::{amplify_detail, gain_fade, key_nearness, soften_keys};
 pub use crate::model::window::{carry_weight, joint_dims, tolerance_row, MethodParams, ModelKey, WindowProblem};
 use crate::model::{Cancelled, Denoiser, Prior};
 use crate::motion::features::{self, Normalizer, FEATURE_DIM, MODEL_FPS, ROOT_DIMS};
@@ -35,29 +36,8 @@ pub struct SamplerConfig {
     pub refine_every: usize,
     /// Lift refined keys whose feet go below the floor.
     pub ground_fix: bool,
-    /// Cut-off (Hz) of a zero-phase low-pass on the root's horizontal path of each sampled
-    /// window; `None` keeps it as sampled. See [`ROOT_PATH_HZ`].
-    pub root_path_hz: Option<f64>,
-    /// Cut-off (Hz) of the same low-pass on every joint rotation, before the foot lock; `None`
-    /// keeps them as sampled. See [`ROTATION_HZ`].
-    pub rotation_hz: Option<f64>,
-    /// Cut-off (Hz) of the same low-pass on the trunk: the root's height and the hips' world
-    /// rotation, after the rotations'; `None` keeps them as the rotation low-pass left them.
-    /// See [`TRUNK_HZ`].
-    pub trunk_hz: Option<f64>,
-    /// Pin feet through their floor contacts ([`contact::lock_feet`]).
-    pub foot_lock: bool,
-    /// Cut-off (Hz) of the same low-pass on the legs' rotations after the foot lock; `None`
-    /// keeps the lock's IK as it is. See [`LEG_HZ`].
-    pub leg_hz: Option<f64>,
-    /// Cut-off (Hz) of the low-passed copy the output is blended towards near each key, after
-    /// the root, rotation and trunk low-passes and before the foot lock; `None` leaves the keys'
-    /// neighbourhoods as they are. See
-    /// [`key_shaping::KEY_SOFTEN_HZ`].
-    pub key_soften_hz: Option<f64>,
-    /// Factor on the slow part of the residual over X, faded out at the keys and a long shot's
-    /// carried frames (1: as sampled). Every method but U alone. See [`key_shaping::DETAIL_GAIN`].
-    pub detail_gain: f32,
+    /// The stages run on each sampled window after denoising.
+    pub cleanup: Cleanup,
 }
 
 /// A sampler as reports and benchmarks show it.
@@ -68,48 +48,15 @@ pub struct SamplerSummary {
     pub steps: usize,
     pub refine_every: usize,
     pub ground_fix: bool,
-    /// Cut-off of the root path's low-pass, Hz (absent: off).
-    #[serde(default)]
-    pub root_path_hz: Option<f64>,
-    /// Cut-off of the rotations' low-pass, Hz (absent: off).
-    #[serde(default)]
-    pub rotation_hz: Option<f64>,
-    /// Cut-off of the trunk's low-pass, Hz (absent: off).
-    #[serde(default)]
-    pub trunk_hz: Option<f64>,
-    #[serde(default)]
-    pub foot_lock: bool,
-    /// Cut-off of the legs' low-pass after the foot lock, Hz (absent: off).
-    #[serde(default)]
-    pub leg_hz: Option<f64>,
-    /// Cut-off of the key softening's low-pass, Hz (absent: off).
-    #[serde(default)]
-    pub key_soften_hz: Option<f64>,
-    /// The detail gain (absent in reports of builds before it: 1).
-    #[serde(default = "unit_gain")]
-    pub detail_gain: f32,
-}
-
-fn unit_gain() -> f32 {
-    1.0
+    /// Its fields sit beside the others, as in reports written before they were grouped.
+    #[serde(flatten)]
+    pub cleanup: Cleanup,
 }
 
 impl Default for SamplerSummary {
-    /// Nothing run: no steps, every cleanup stage off, gain 1.
+    /// Nothing run: no steps, every cleanup stage off.
     fn default() -> Self {
-        SamplerSummary {
-            kind: String::new(),
-            steps: 0,
-            refine_every: 0,
-            ground_fix: false,
-            root_path_hz: None,
-            rotation_hz: None,
-            trunk_hz: None,
-            foot_lock: false,
-            leg_hz: None,
-            key_soften_hz: None,
-            detail_gain: unit_gain(),
-        }
+        SamplerSummary { kind: String::new(), steps: 0, refine_every: 0, ground_fix: false, cleanup: Cleanup::OFF }
     }
 }
 
@@ -121,89 +68,22 @@ impl SamplerSummary {
             steps: sampler.steps_per_window(timesteps),
             refine_every: sampler.refine_every,
             ground_fix: sampler.ground_fix,
-            root_path_hz: sampler.root_path_hz,
-            rotation_hz: sampler.rotation_hz,
-            trunk_hz: sampler.trunk_hz,
-            foot_lock: sampler.foot_lock,
-            leg_hz: sampler.leg_hz,
-            key_soften_hz: sampler.key_soften_hz,
-            detail_gain: sampler.detail_gain,
+            cleanup: sampler.cleanup,
         }
     }
 
     /// One line, e.g. "ddim 50 steps, refine every 5, ground fix on, root path 2 Hz, rotations
     /// 6 Hz, trunk 4 Hz, keys softened 4 Hz, detail gain 1.5, foot lock on, legs 4 Hz".
     pub fn describe(&self) -> String {
-        let root = self.root_path_hz.map_or("root path as sampled".to_string(), |hz| format!("root path {hz} Hz"));
-        let rotations = self.rotation_hz.map_or("rotations as sampled".to_string(), |hz| format!("rotations {hz} Hz"));
-        let trunk = self.trunk_hz.map_or("trunk as sampled".to_string(), |hz| format!("trunk {hz} Hz"));
-        let keys = self.key_soften_hz.map_or("keys as sampled".to_string(), |hz| format!("keys softened {hz} Hz"));
-        let lock = match (self.foot_lock, self.leg_hz) {
-            (false, _) => "foot lock off".to_string(),
-            (true, None) => "foot lock on, legs as locked".to_string(),
-            (true, Some(hz)) => format!("foot lock on, legs {hz} Hz"),
-        };
-        let on = |b: bool| if b { "on" } else { "off" };
+        let ground_fix = if self.ground_fix { "on" } else { "off" };
         format!(
-            "{} {} steps, refine every {}, ground fix {}, {root}, {rotations}, {trunk}, {keys}, detail gain {}, {lock}",
+            "{} {} steps, refine every {}, ground fix {ground_fix}, {}",
             self.kind,
             self.steps,
             self.refine_every,
-            on(self.ground_fix),
-            self.detail_gain,
+            self.cleanup.describe()
         )
     }
-}
-
-/// Default cut-off of the root's horizontal path. Measured: most of the sampler's jitter is
-/// white error left in the root's x and z (their features span metres, so the model's small
-/// normalised error is centimetres); the step bounce is in y, left alone. On 20 held-out clips
-/// the root's x, z jerk was 700-900 m/s³ as sampled, 150 at 4 Hz and 40-50 at 2 Hz (real: 25-30),
-/// while the same 2 Hz filter moves the real clips' root paths by 0.6 cm rms (2.4 cm at most);
-/// against 4 Hz it lowered Jitter 364 → 244 and FootSkate 0.28 → 0.21 with joint speed and
-/// PS-FD unchanged (README, Results).
-pub const ROOT_PATH_HZ: f64 = 2.0;
-
-/// Default cut-off of the joint rotations' low-pass. What jitter the root path leaves is in the
-/// rotations, most in hands and feet (2-3× real's jerk). On 20 held-out clips (root path 2 Hz):
-/// 8 Hz took Jitter 244 → 215 and 6 Hz → 191, FootSkate, KE and PS-FD unchanged, joint speed
-/// 0.95 → 0.94 / 0.93 × real; on all 100 bench clips 6 Hz left joint speed at 0.896 × real,
-/// under the 0.9 the motion should keep, so it was 8 Hz until the detail gain
-/// ([`key_shaping::DETAIL_GAIN`]) gave the speed back. With the gain (then still on the hips'
-/// rotation) and key softening, on all 100 clips, 8 Hz with legs at 5 Hz gave Jitter 144 and
-/// joint speed 0.950; legs at 4 Hz gave 137 and 0.934; rotations at 6 Hz as well gave 134 and
-/// 0.932 (README, Results). With the gain off the hips, the defaults give 123 and 0.928. Run after
-/// the foot lock it would undo some of the pinning (6 Hz: FootSkate 0.21 → 0.23), so it runs
-/// before; only the legs are low-passed again after the lock ([`LEG_HZ`]), with a longer ease
-/// to give the pinning back.
-pub const ROTATION_HZ: f64 = 6.0;
-
-/// Default cut-off of the trunk's low-pass: the root's height and the hips' world rotation.
-/// Every joint's world jerk carries the trunk's, and after the other low-passes the hips' own
-/// jerk was still 1.5× real's (30 held-out clips, `examples/jitter_probe.rs`). Neither moves the
-/// joints in the hip's frame, so joint speed and pose-speed FD stay as they were. On 30 held-out
-/// bench clips (README, Results): height alone at 3 / 4 / 5 Hz took Jitter 197 → 185 / 186 / 187,
-/// the hips' rotation as well at 6 / 4 / 3 / 2 Hz → 175 / 170 / 168 / 166, with FootSkate 0.145
-/// → 0.145–0.149 and joint speed 0.954 → 0.949–0.954 on those four. Below 4 Hz the gain is
-/// small; at 4 Hz the filter moves the real clips' hips by 0.8° rms and their height by 0.2 cm
-/// rms (the probe's section on real clips).
-pub const TRUNK_HZ: f64 = 4.0;
-
-/// Default cut-off of the legs' low-pass after the foot lock. The lock's two-bone IK makes the
-/// legs swing under the hips, but its knee angle changes fastest where the leg is nearly
-/// straight, so after every other cleanup the shins' jerk was 2.1× real's and the feet's 1.6×
-/// (30 held-out clips, `examples/jitter_probe.rs`); without the lock both are at or under
-/// real's. Filtered after the lock, the planted ankles move a little, which the lock's longer
-/// ease ([`contact::EASE_S`]) more than gives back. On 30 held-out bench clips at `detail`'s
-/// default tolerances (README, Results), 8 / 6 / 5 / 4 Hz took Jitter 148 → 145 / 136 / 130 /
-/// 125, FootSkate 0.137 → 0.140 / 0.140 / 0.144 / 0.155 and joint speed 0.918 → 0.916 / 0.909 /
-/// 0.901 / 0.884 × real; with the 0.4 s ease, 5 Hz gave 133, 0.096, 0.932. With the detail
-/// gain to make up the speed, 4 Hz (see [`ROTATION_HZ`]).
-pub const LEG_HZ: f64 = 4.0;
-
-/// A low-pass cut-off as flags and settings spell it: 0 turns the low-pass off.
-pub fn low_pass_cutoff(hz: f64) -> Option<f64> {
-    (hz > 0.0).then_some(hz)
 }
 
 impl SamplerConfig {
@@ -214,13 +94,7 @@ impl SamplerConfig {
             steps: 50,
             refine_every: 5,
             ground_fix: true,
-            root_path_hz: Some(ROOT_PATH_HZ),
-            rotation_hz: Some(ROTATION_HZ),
-            trunk_hz: Some(TRUNK_HZ),
-            foot_lock: true,
-            leg_hz: Some(LEG_HZ),
-            key_soften_hz: Some(key_shaping::KEY_SOFTEN_HZ),
-            detail_gain: key_shaping::DETAIL_GAIN,
+            cleanup: Cleanup::default(),
         }
     }
     /// The paper's sampler: 1000 DDPM steps, refinement every 100.
@@ -229,7 +103,7 @@ impl SamplerConfig {
     }
     /// This sampler's kind, steps and interval with `other`'s ground fix and cleanup stages.
     pub fn with_cleanup_of(self, other: &SamplerConfig) -> SamplerConfig {
-        SamplerConfig { kind: self.kind, steps: self.steps, refine_every: self.refine_every, ..*other }
+        SamplerConfig { ground_fix: other.ground_fix, cleanup: other.cleanup, ..self }
     }
     /// The defaults of a sampler family.
     pub fn of_kind(kind: SamplerKind) -> SamplerConfig {
@@ -475,8 +349,8 @@ pub fn sample_window(
     // U alone is not asked for X, so it has no residual over X. Every other method gets the
     // gain, so Table 1 compares them under one cleanup. Away from the keys blend's, soft-mask's
     // and guidance's x̂₀ is mostly U's, so there it scales U's departure from X.
-    let out = low_pass_and_shape(&out, (!matches!(method, MethodParams::Prior)).then_some(&x_cond), problem, sampler)?;
-    let out = if sampler.foot_lock { lock_feet_in_window(norm, &out, problem.valid, sampler)? } else { out };
+    let out = low_pass_and_shape(&out, (!matches!(method, MethodParams::Prior)).then_some(&x_cond), problem, &sampler.cleanup)?;
+    let out = if sampler.cleanup.foot_lock { lock_feet_in_window(norm, &out, problem.valid, &sampler.cleanup)? } else { out };
     let out = constrain(out)?;
     let mut rows = raw(norm, &out)?;
     rows.truncate(problem.valid * FEATURE_DIM);
@@ -489,15 +363,15 @@ pub fn sample_window(
 /// The sampler's low-passes on feature rows [frames × FEATURE_DIM] at the model rate: the root's
 /// x, z path at `root_path_hz`, every rotation at `rotation_hz`, then the root's height and the
 /// hips' rotation at `trunk_hz`. 6D values are left for the caller to re-orthonormalise.
-pub fn low_pass_rows(rows: &mut [f32], sampler: &SamplerConfig) {
-    if let Some(hz) = sampler.root_path_hz {
+pub fn low_pass_rows(rows: &mut [f32], cleanup: &Cleanup) {
+    if let Some(hz) = cleanup.root_path_hz {
         filter::low_pass(rows, FEATURE_DIM, &[0, 2], hz, MODEL_FPS);
     }
-    if let Some(hz) = sampler.rotation_hz {
+    if let Some(hz) = cleanup.rotation_hz {
         let rotations: Vec<usize> = (ROOT_DIMS..FEATURE_DIM).collect();
         filter::low_pass(rows, FEATURE_DIM, &rotations, hz, MODEL_FPS);
     }
-    if let Some(hz) = sampler.trunk_hz {
+    if let Some(hz) = cleanup.trunk_hz {
         let hips = features::rot_offset(0);
         let trunk: Vec<usize> = std::iter::once(1).chain(hips..hips + 6).collect();
         filter::low_pass(rows, FEATURE_DIM, &trunk, hz, MODEL_FPS);
@@ -509,39 +383,39 @@ pub fn low_pass_rows(rows: &mut [f32], sampler: &SamplerConfig) {
 /// the condition `x_cond` when there is one ([`key_shaping`]). Normalisation is affine per
 /// feature, so these are the same filters and blends as on raw values; rows are
 /// re-orthonormalised later.
-fn low_pass_and_shape(x: &Tensor, x_cond: Option<&Tensor>, problem: &WindowProblem, sampler: &SamplerConfig) -> Result<Tensor> {
+fn low_pass_and_shape(x: &Tensor, x_cond: Option<&Tensor>, problem: &WindowProblem, cleanup: &Cleanup) -> Result<Tensor> {
     let (_, frames, dim) = x.dims3()?;
     let valid = problem.valid * dim;
     let mut rows = x.flatten_all()?.to_vec1::<f32>()?;
-    low_pass_rows(&mut rows[..valid], sampler);
-    if let Some(hz) = sampler.key_soften_hz {
+    low_pass_rows(&mut rows[..valid], cleanup);
+    if let Some(hz) = cleanup.key_soften_hz {
         soften_keys(&mut rows[..valid], &key_nearness(problem, problem.valid), hz);
     }
-    if let Some(x_cond) = x_cond.filter(|_| sampler.detail_gain != 1.0) {
+    if let Some(x_cond) = x_cond.filter(|_| cleanup.detail_gain != 1.0) {
         let x = x_cond.flatten_all()?.to_vec1::<f32>()?;
-        amplify_detail(&mut rows[..valid], &x[..valid], &gain_fade(problem, problem.valid), sampler.detail_gain);
+        amplify_detail(&mut rows[..valid], &x[..valid], &gain_fade(problem, problem.valid), cleanup.detail_gain);
     }
     Ok(Tensor::from_vec(rows, (1, frames, dim), x.device())?)
 }
 
 /// [`lock_feet_and_smooth_legs`] on the first `valid` frames of the normalised window `x`
 /// [1, frames, dim].
-fn lock_feet_in_window(norm: &Normalizer, x: &Tensor, valid: usize, sampler: &SamplerConfig) -> Result<Tensor> {
+fn lock_feet_in_window(norm: &Normalizer, x: &Tensor, valid: usize, cleanup: &Cleanup) -> Result<Tensor> {
     let frames = x.dim(1)?;
     let mut rows = raw(norm, x)?;
-    lock_feet_and_smooth_legs(&mut rows[..valid * FEATURE_DIM], sampler);
+    lock_feet_and_smooth_legs(&mut rows[..valid * FEATURE_DIM], cleanup);
     to_tensor(&normalized(norm, &rows), 1, frames)
 }
 
 /// The foot lock on raw feature rows [frames × FEATURE_DIM] at the model rate:
 /// [`contact::lock_feet`], then the legs' rotations low-passed at `leg_hz`. As with
 /// [`low_pass_rows`], 6D values are left for the caller to re-orthonormalise.
-pub fn lock_feet_and_smooth_legs(rows: &mut [f32], sampler: &SamplerConfig) {
+pub fn lock_feet_and_smooth_legs(rows: &mut [f32], cleanup: &Cleanup) {
     // The lock is translation-invariant, so the rows' own origin serves.
     let mut motion = features::from_features(rows, MODEL_FPS, [0.0, 0.0]);
     contact::lock_feet(&mut motion);
     rows.copy_from_slice(&features::to_features(&motion, Some([0.0, 0.0])).0);
-    if let Some(hz) = sampler.leg_hz {
+    if let Some(hz) = cleanup.leg_hz {
         let legs: Vec<usize> = leg_joint_indices().into_iter().flat_map(joint_dims).collect();
         filter::low_pass(rows, FEATURE_DIM, &legs, hz, MODEL_FPS);
     }

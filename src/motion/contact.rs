@@ -25,7 +25,7 @@ pub const MIN_CONTACT_S: f64 = 0.1;
 /// from 0.70 to 0.98 × real, 3 m/s began to pin swinging feet (pose-speed FD rose).
 pub const LOCK_SPEED_MS: f64 = 2.5;
 /// Time over which a pin is eased in before a contact and out after it, seconds. Chosen with
-/// the legs' low-pass after the lock ([`crate::model::refine::LEG_HZ`]) on 30 held-out bench
+/// the legs' low-pass after the lock ([`crate::model::cleanup::LEG_HZ`]) on 30 held-out bench
 /// clips at `detail`'s default tolerances (README, Results): 0.2 / 0.3 / 0.4 / 0.5 s with legs at
 /// 5 Hz gave FootSkate 0.144 / 0.115 / 0.096 / 0.085, Jitter 130 / 132 / 133 / 135, joint speed
 /// 0.901 / 0.917 / 0.932 / 0.945 × real and pose-speed FD 0.95 / 0.98 / 1.03 / 1.11. Before the

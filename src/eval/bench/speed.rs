@@ -11,7 +11,8 @@ use serde::{Deserialize, Serialize};
 
 use super::cases::{make_cases, write_case, KeyTolerance};
 use super::clips::real_clips;
-use crate::detail::{self, DetailOptions, DetailRequest, Shot};
+use crate::detail::{self, DetailOptions, Shot};
+use crate::model::cleanup::Cleanup;
 use crate::model::refine::SamplerSummary;
 use crate::model::refine::{MethodParams, SamplerConfig};
 use crate::model::Prior;
@@ -59,8 +60,8 @@ fn stats(sampler: SamplerSummary, mut t: Vec<f64>) -> SpeedStats {
 
 /// Wall time of [`detail::detail`] (refine, the file's sidecar tolerances) on one blocking file:
 /// `reps` runs with the fast sampler (after one untimed warm-up) and `max(1, reps / 4)` with the
-/// 1000-step DDPM sampler, both under `cleanup`'s cleanup settings; seeds 0, 1, ...
-pub fn speed_bench(prior: &Prior, shot_path: &Path, reps: usize, cleanup: &DetailRequest) -> Result<SpeedReport> {
+/// 1000-step DDPM sampler, both with the stages `cleanup` sets; seeds 0, 1, ...
+pub fn speed_bench(prior: &Prior, shot_path: &Path, reps: usize, cleanup: &Cleanup) -> Result<SpeedReport> {
     let shot = Shot::open(shot_path)?;
     let reps = reps.max(1);
     let time = |sampler: SamplerConfig, n: usize, warmup: bool| -> Result<Vec<f64>> {
@@ -81,9 +82,8 @@ pub fn speed_bench(prior: &Prior, shot_path: &Path, reps: usize, cleanup: &Detai
         }
         Ok(out)
     };
-    let (mut fast, mut paper) = (SamplerConfig::fast(), SamplerConfig::paper());
-    cleanup.apply_cleanup(&mut fast);
-    cleanup.apply_cleanup(&mut paper);
+    let fast = SamplerConfig { cleanup: *cleanup, ..SamplerConfig::fast() };
+    let paper = SamplerConfig { cleanup: *cleanup, ..SamplerConfig::paper() };
     let fast_stats = stats(SamplerSummary::of(&fast, prior.schedule.timesteps()), time(fast, reps, true)?);
     let paper_stats = stats(SamplerSummary::of(&paper, prior.schedule.timesteps()), time(paper, (reps / 4).max(1), false)?);
     let frames = shot.bvh.num_frames();
@@ -148,7 +148,7 @@ pub struct SpeedMarkdown {
 
 /// The speed benchmark as markdown: the model's forward and training step against this
 /// machine's matmul throughput, and detailing a 3 s synthetic blocking from held-out mocap.
-pub fn speed_markdown(model_dir: &Path, cache: &Path, data: Option<&Path>, cleanup: &DetailRequest) -> Result<SpeedMarkdown> {
+pub fn speed_markdown(model_dir: &Path, cache: &Path, data: Option<&Path>, cleanup: &Cleanup) -> Result<SpeedMarkdown> {
     let prior = Prior::load(model_dir)?;
     let cfg = prior.model.config().clone();
     let single = crate::train::measure_speed(&cfg, 50, 0)?;
