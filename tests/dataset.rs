@@ -364,7 +364,7 @@ fn random_key_condition_interpolates_2_to_10_shifted_keys() {
     for seed in 0..60u64 {
         let valid = if seed % 3 == 2 { 25 + seed as usize % 30 } else { WINDOW };
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
-        let cond = dataset::random_key_condition(&mut rng, &clip, valid, 0.0);
+        let cond = dataset::random_key_condition(&mut rng, &clip, valid, 0.0).x;
         assert_eq!(cond.len(), WINDOW * FEATURE_DIM, "seed {seed}");
         let rows: Vec<Vec<f64>> = (0..valid).map(|f| row(&clip, f).iter().map(|v| *v as f64).collect()).collect();
         let matches: Vec<Match> = (0..WINDOW)
@@ -437,14 +437,14 @@ fn random_key_condition_interpolates_2_to_10_shifted_keys() {
 fn random_key_condition_is_a_function_of_the_rng() {
     let mut rng = ChaCha8Rng::seed_from_u64(5);
     let clip: Vec<f32> = (0..WINDOW * FEATURE_DIM).map(|_| rng.gen_range(-1.0f32..1.0)).collect();
-    let a = dataset::random_key_condition(&mut ChaCha8Rng::seed_from_u64(1), &clip, WINDOW, 0.0);
-    let b = dataset::random_key_condition(&mut ChaCha8Rng::seed_from_u64(1), &clip, WINDOW, 0.0);
-    let c = dataset::random_key_condition(&mut ChaCha8Rng::seed_from_u64(2), &clip, WINDOW, 0.0);
+    let a = dataset::random_key_condition(&mut ChaCha8Rng::seed_from_u64(1), &clip, WINDOW, 0.0).x;
+    let b = dataset::random_key_condition(&mut ChaCha8Rng::seed_from_u64(1), &clip, WINDOW, 0.0).x;
+    let c = dataset::random_key_condition(&mut ChaCha8Rng::seed_from_u64(2), &clip, WINDOW, 0.0).x;
     assert_eq!(a, b);
     assert_ne!(a, c);
     // Tiny clips: one or two valid frames still give a full-length condition of clip rows.
     for valid in [1, 2] {
-        let cond = dataset::random_key_condition(&mut ChaCha8Rng::seed_from_u64(3), &clip, valid, 0.0);
+        let cond = dataset::random_key_condition(&mut ChaCha8Rng::seed_from_u64(3), &clip, valid, 0.0).x;
         assert_eq!(cond.len(), WINDOW * FEATURE_DIM);
         for f in 0..WINDOW {
             assert!((0..valid).any(|r| max_abs_diff(row(&cond, f), row(&clip, r)) < 1e-6), "valid {valid}, frame {f}");
@@ -461,13 +461,16 @@ fn partial_keys_pose_the_hip_always_other_important_joints_sometimes_and_the_res
     let six = |r: &[f32], j: usize| r[rot_offset(j)..rot_offset(j) + 6].to_vec();
     let (mut posed_seen, mut unposed_seen) = ([false; NUM_JOINTS], [false; NUM_JOINTS]);
     for seed in 0..40u64 {
-        let cond = dataset::random_key_condition(&mut ChaCha8Rng::seed_from_u64(seed), &clip, WINDOW, 1.0);
+        let condition = dataset::random_key_condition(&mut ChaCha8Rng::seed_from_u64(seed), &clip, WINDOW, 1.0);
+        let cond = condition.x;
         // Frame 0 holds the first key: the clip row it came from, with its unposed joints at rest.
         let first = row(&cond, 0);
         let source = (0..WINDOW).find(|&r| max_abs_diff(&first[..3], &row(&clip, r)[..3]) < 1e-6).expect("frame 0 is a key");
         for j in 0..NUM_JOINTS {
             let (key, real) = (six(first, j), six(row(&clip, source), j));
             let at_rest = key == dataset::REST_6D.to_vec();
+            // The posed channel says so: frame 0 holds the first key's flags.
+            assert_eq!(condition.posed[j], if at_rest { 0.0 } else { 1.0 }, "seed {seed}: joint {j}'s posed channel");
             assert!(at_rest || key == real, "seed {seed}: joint {j} is neither the clip's nor at rest");
             let important = IMPORTANT_JOINTS.iter().any(|n| index_of(n) == Some(j));
             assert!(important || at_rest, "seed {seed}: joint {j} is not an important joint but is posed");

@@ -6,8 +6,8 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
 use unblock::detail::{self, DetailOptions, Shot};
-use unblock::model::progress::Silent;
 use unblock::model::cleanup::Cleanup;
+use unblock::model::progress::Silent;
 use unblock::model::refine::{MethodParams, SamplerConfig};
 use unblock::model::Prior;
 use unblock::motion::bvh::Bvh;
@@ -856,16 +856,21 @@ fn the_detail_gain_comes_from_the_flag_over_the_sidecar_over_the_default() {
     assert_eq!(gain(DetailRequest::default()), DETAIL_GAIN);
     std::fs::write(dir.path().join("kick.toml"), "[sampler]\ndetail_gain = 1.2\n").unwrap();
     assert_eq!(gain(DetailRequest::default()), 1.2);
-    assert_eq!(gain(DetailRequest { cleanup: CleanupRequest { detail_gain: Some(1.0), ..Default::default() }, ..DetailRequest::default() }), 1.0);
+    assert_eq!(
+        gain(DetailRequest { cleanup: CleanupRequest { detail_gain: Some(1.0), ..Default::default() }, ..DetailRequest::default() }),
+        1.0
+    );
 }
 
 #[test]
 fn cleanup_cut_offs_resolve_0_turns_one_off_and_past_nyquist_is_refused() {
     use unblock::detail::{CleanupRequest, DetailError, DetailRequest};
-    use unblock::model::key_shaping::{DETAIL_GAIN, KEY_SOFTEN_HZ};
     use unblock::model::cleanup::{LEG_HZ, ROTATION_HZ, TRUNK_HZ};
+    use unblock::model::key_shaping::{DETAIL_GAIN, KEY_SOFTEN_HZ};
     let shot = Shot::open(&sample("kick.bvh")).unwrap();
-    let resolved = |cleanup: CleanupRequest| DetailOptions::resolve(&shot, &DetailRequest { cleanup, ..DetailRequest::default() }).map(|o| o.sampler.cleanup);
+    let resolved = |cleanup: CleanupRequest| {
+        DetailOptions::resolve(&shot, &DetailRequest { cleanup, ..DetailRequest::default() }).map(|o| o.sampler.cleanup)
+    };
     let defaults = resolved(CleanupRequest::default()).unwrap();
     assert_eq!((defaults.rotation_hz, defaults.trunk_hz, defaults.leg_hz), (Some(ROTATION_HZ), Some(TRUNK_HZ), Some(LEG_HZ)));
     assert_eq!((defaults.key_soften_hz, defaults.detail_gain), (Some(KEY_SOFTEN_HZ), DETAIL_GAIN));
@@ -918,4 +923,25 @@ fn the_cleanup_flags_help_gives_the_defaults_the_sampler_uses() {
         assert!(paragraph.contains(&format!("default {})", default.unwrap())), "{paragraph}");
     }
     assert!(help.contains(&format!("else {}; at most {}", d.detail_gain, unblock::model::key_shaping::MAX_DETAIL_GAIN)), "{help}");
+}
+
+#[test]
+fn a_model_with_posed_channels_details_with_every_method_and_a_long_shot() {
+    use unblock::model::{Denoiser, ModelConfig};
+    use unblock::motion::features::FEATURE_DIM;
+    let dir = tempfile::tempdir().unwrap();
+    let (mut m, _) = Denoiser::fresh(&ModelConfig { posed_dim: NUM_JOINTS, ..ModelConfig::tiny(FEATURE_DIM, 60) }, 0).unwrap();
+    m.meta.norm_mean = vec![0.0; FEATURE_DIM];
+    m.meta.norm_std = vec![1.0; FEATURE_DIM];
+    m.save(dir.path()).unwrap();
+    let prior = prior(dir.path());
+    let fast = SamplerConfig { steps: 4, refine_every: 2, ..SamplerConfig::fast() };
+    for file in ["kick.bvh", "walk.bvh"] {
+        let shot = Shot::open(&sample(file)).unwrap();
+        for (name, method) in METHODS {
+            let o = DetailOptions { sampler: fast, ..opts(method, 1) };
+            let done = detail::detail(&prior, &shot, &o, &mut Silent).unwrap_or_else(|e| panic!("{file}, {name}: {e:#}"));
+            assert_eq!(done.bvh.num_frames(), shot.bvh.num_frames(), "{file}, {name}");
+        }
+    }
 }

@@ -106,3 +106,24 @@ fn key_interpolation_is_linear_and_held_at_the_ends() {
     assert_eq!(at(8), 1.0);
     assert_eq!(at(11), 1.0);
 }
+
+#[test]
+fn posed_channels_interpolate_between_keys_and_fade_to_posed_over_carried_frames() {
+    use unblock::model::window::posed_channels;
+    use unblock::motion::skeleton::NUM_JOINTS;
+    let mut half = [true; NUM_JOINTS];
+    half[3] = false;
+    let frames = 12;
+    let p = posed_channels(&[(2.0, [true; NUM_JOINTS]), (6.0, half)], &[], frames);
+    assert_eq!(p.len(), frames * NUM_JOINTS);
+    let at = |p: &[f32], f: usize, j: usize| p[f * NUM_JOINTS + j];
+    // Constant before the first key and after the last; linear between.
+    assert_eq!((at(&p, 0, 3), at(&p, 2, 3), at(&p, 4, 3), at(&p, 6, 3), at(&p, 11, 3)), (1.0, 1.0, 0.5, 0.0, 0.0));
+    assert!((0..frames).all(|f| at(&p, f, 0) == 1.0 && at(&p, f, 4) == 1.0));
+    // Carried frames fade from 1 (the previous window's motion) to the keys' channels.
+    let unposed_key = [false; NUM_JOINTS];
+    let c = posed_channels(&[(8.0, unposed_key)], &[0, 1, 2, 3], frames);
+    assert_eq!(at(&c, 0, 5), 1.0);
+    assert!(at(&c, 1, 5) > at(&c, 2, 5) && at(&c, 2, 5) > at(&c, 3, 5) && at(&c, 3, 5) > 0.0);
+    assert_eq!(at(&c, 4, 5), 0.0);
+}

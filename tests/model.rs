@@ -44,7 +44,7 @@ impl BatchSource for Sines {
                 mask.push(if padded { 0.0 } else { 1.0 });
             }
         }
-        Batch { batch, x0, cond, mask }
+        Batch { batch, x0, cond, posed: Vec::new(), mask }
     }
 }
 
@@ -285,5 +285,69 @@ fn samplers_recover_a_perfect_prediction_and_are_seeded() -> anyhow::Result<()> 
 fn speed_report_default_cpu() -> anyhow::Result<()> {
     let r = measure_speed(&ModelConfig::default_cpu(117, 60), 25, 0)?;
     println!("{r:#?}");
+    Ok(())
+}
+
+/// [`Sines`] whose condition says, per frame, which of two channels is "posed": channel 0
+/// marks the features the condition copies exactly, channel 1 those it leaves at zero.
+struct PosedSines;
+
+impl BatchSource for PosedSines {
+    fn feature_dim(&self) -> usize {
+        DIM
+    }
+    fn window_len(&self) -> usize {
+        FRAMES
+    }
+    fn normalisation(&self) -> (Vec<f32>, Vec<f32>) {
+        (vec![0.0; DIM], vec![1.0; DIM])
+    }
+    fn posed_dim(&self) -> usize {
+        2
+    }
+    fn sample(&self, rng: &mut ChaCha8Rng, batch: usize, split: Split) -> Batch {
+        let mut b = Sines.sample(rng, batch, split);
+        b.posed = Vec::with_capacity(batch * FRAMES * 2);
+        for w in 0..batch {
+            let posed = rng.gen_bool(0.5);
+            for f in 0..FRAMES {
+                let row = (w * FRAMES + f) * DIM;
+                for d in 0..DIM {
+                    b.cond[row + d] = if posed { b.x0[row + d] } else { 0.0 };
+                }
+                b.posed.extend_from_slice(if posed { &[1.0, 0.0] } else { &[0.0, 1.0] });
+            }
+        }
+        b
+    }
+}
+
+#[test]
+fn posed_channels_widen_the_condition_train_and_reach_the_prediction() -> anyhow::Result<()> {
+    let cfg = ModelConfig { posed_dim: 2, ..tiny() };
+    assert_eq!(cfg.cond_dim(), DIM + 2);
+    // A source and a model that disagree on the channels are refused before any step.
+    let dir = tempfile::tempdir()?;
+    let err = train(&PosedSines, &opts(dir.path(), 5)).unwrap_err();
+    assert!(err.to_string().contains("posed channels"), "{err}");
+
+    let dir = tempfile::tempdir()?;
+    let summary = train(&PosedSines, &TrainOptions { model: cfg.clone(), ..opts(dir.path(), 30) })?;
+    assert!(summary.final_train_loss.is_finite());
+    let model = Denoiser::load(dir.path())?;
+    assert_eq!(model.config().posed_dim, 2);
+
+    let (x, c, t) = inputs(2, 2)?;
+    let keep = Tensor::new(&[1f32, 1.0], &Device::Cpu)?;
+    // No posed channels given: every joint posed.
+    let full = model.condition(&c, None)?;
+    assert_eq!(full.dims(), &[2, FRAMES, DIM + 2]);
+    assert_eq!(full.narrow(2, DIM, 2)?.flatten_all()?.to_vec1::<f32>()?, vec![1.0; 2 * FRAMES * 2]);
+    let unposed = model.condition(&c, Some(&Tensor::zeros((2, FRAMES, 2), candle_core::DType::F32, &Device::Cpu)?))?;
+    let a = model.forward(&x, &t, Some(&full), &keep)?;
+    let b = model.forward(&x, &t, Some(&unposed), &keep)?;
+    assert!(max_abs_diff(&a, &b)? > 1e-4, "the posed channels do not reach the prediction");
+    // X alone is the wrong width for this model.
+    assert!(model.forward(&x, &t, Some(&c), &keep).is_err());
     Ok(())
 }

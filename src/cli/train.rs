@@ -8,7 +8,7 @@ use unblock::eval::encoder;
 use unblock::model::ModelConfig;
 use unblock::motion::features::{FEATURE_DIM, WINDOW};
 use unblock::train::dataset::{self, MocapDataset};
-use unblock::train::{self as trainer, TrainOptions};
+use unblock::train::{self as trainer, BatchSource, TrainOptions};
 
 use crate::cli::progress::Bar;
 
@@ -63,6 +63,11 @@ pub struct TrainArgs {
     /// blocking does (0: every key a full pose, as in Goel et al.).
     #[arg(long, default_value_t = 0.0)]
     pub partial_keys: f64,
+    /// Tell R which joints each key poses: the condition gets one channel per joint (1 posed,
+    /// 0 at the rest pose, interpolated between keys), so R need not doubt posed joints to
+    /// ignore unposed ones. A model trained with it needs it on every resume.
+    #[arg(long)]
+    pub posed_channels: bool,
     /// Threads each step's batch is split over (0: every core). Another count gives the same
     /// run up to float rounding; resume with the same count to continue it exactly.
     #[arg(long, default_value_t = 0)]
@@ -89,11 +94,13 @@ pub fn train(a: &TrainArgs) -> Result<()> {
     let data = data_dir(&a.data);
     let mut ds = load(&data, &a.cache)?;
     ds.partial_keys = a.partial_keys;
+    ds.posed_channels = a.posed_channels;
     eprint!("{}", ds.summary());
     let model = match a.size {
         ModelSize::Default => ModelConfig::default_cpu(FEATURE_DIM, WINDOW),
         ModelSize::Tiny => ModelConfig::tiny(FEATURE_DIM, WINDOW),
     };
+    let model = ModelConfig { posed_dim: ds.posed_dim(), ..model };
     let mut opts = TrainOptions::new(&a.out, model, a.steps);
     opts.resume = a.resume;
     opts.stop_after = a.stop_after;

@@ -9,9 +9,9 @@ use crate::detail::blocking::KEY_EXPORT_FPS;
 use crate::detail::error::DetailError;
 use crate::detail::sidecar::Sidecar;
 use crate::detail::Shot;
+use crate::model::cleanup::{low_pass_cutoff, Cleanup};
 use crate::model::key_shaping::MAX_DETAIL_GAIN;
 use crate::model::method::{Method, SamplerKind};
-use crate::model::cleanup::{low_pass_cutoff, Cleanup};
 use crate::model::refine::{MethodParams, SamplerConfig};
 use crate::motion::features::MODEL_FPS;
 

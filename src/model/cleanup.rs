@@ -144,4 +144,3 @@ pub const LEG_HZ: f64 = 4.0;
 pub fn low_pass_cutoff(hz: f64) -> Option<f64> {
     (hz > 0.0).then_some(hz)
 }
-

@@ -84,6 +84,12 @@ pub struct ModelConfig {
     pub activation: Activation,
     #[serde(default)]
     pub prediction: Prediction,
+    /// Condition channels after X, one per joint: how much of X there each joint's keys pose
+    /// (1 posed, 0 left at the rest pose, interpolated between keys as X is). Without them R
+    /// cannot tell an unposed joint's rest pose from a key, so keys it was trained to doubt it
+    /// follows loosely. 0: none (every model before them).
+    #[serde(default)]
+    pub posed_dim: usize,
 }
 
 impl ModelConfig {
@@ -99,6 +105,7 @@ impl ModelConfig {
             d_ff: 256,
             activation: Activation::Relu,
             prediction: Prediction::VResidual,
+            posed_dim: 0,
         }
     }
 
@@ -113,7 +120,13 @@ impl ModelConfig {
             d_ff: 64,
             activation: Activation::Relu,
             prediction: Prediction::VResidual,
+            posed_dim: 0,
         }
+    }
+
+    /// Width of the condition the network reads per frame: X, then the posed channels.
+    pub fn cond_dim(&self) -> usize {
+        self.feature_dim + self.posed_dim
     }
 
     pub fn validate(&self) -> anyhow::Result<()> {
@@ -267,7 +280,7 @@ impl ParamRecorder<'_> {
 /// The x0-predicting denoiser.
 pub struct Denoiser {
     cfg: ModelConfig,
-    /// Learned condition used where `cond_keep` = 0, shape [F, D].
+    /// Learned condition used where `cond_keep` = 0, shape [F, cond_dim].
     null_cond: Tensor,
     input: Dense,
     /// Learned positional embedding [F, d_model], initialised to the sinusoidal table.
@@ -291,8 +304,8 @@ impl Denoiser {
         cfg.validate()?;
         let mut rec = ParamRecorder { vb, params: Vec::new() };
         let (d, fd, f) = (cfg.d_model, cfg.feature_dim, cfg.window_len);
-        let null_cond = rec.get("null_cond", (f, fd), Init::Randn { mean: 0.0, stdev: 0.02 })?;
-        let input = rec.linear("input", 2 * fd, d)?;
+        let null_cond = rec.get("null_cond", (f, cfg.cond_dim()), Init::Randn { mean: 0.0, stdev: 0.02 })?;
+        let input = rec.linear("input", fd + cfg.cond_dim(), d)?;
         // Starts as the sinusoid table in `fresh` (VarBuilder hints cannot express it).
         let pos = rec.get("pos", (f, d), Init::Const(0.0))?;
         let time1 = rec.linear("time1", d, d)?;
@@ -381,10 +394,29 @@ impl Denoiser {
         flops_per_forward(&self.cfg, batch)
     }
 
+    /// The condition the network reads: X [B,F,D], then, if this model has posed channels,
+    /// `posed` [B,F,posed_dim] (`None`: every joint of every key posed).
+    pub fn condition(&self, x: &Tensor, posed: Option<&Tensor>) -> candle_core::Result<Tensor> {
+        if self.cfg.posed_dim == 0 {
+            return Ok(x.clone());
+        }
+        let (b, f, _) = x.dims3()?;
+        let ones;
+        let posed = match posed {
+            Some(p) => p,
+            None => {
+                ones = Tensor::ones((b, f, self.cfg.posed_dim), DType::F32, x.device())?;
+                &ones
+            }
+        };
+        Tensor::cat(&[x, posed], 2)
+    }
+
     /// Predicts x0 for every frame; all frames are treated as real.
     ///
     /// * `x_t`: [B,F,D] noised motion, `t`: [B] timesteps (u32 or f32, 0..T-1),
-    /// * `cond`: [B,F,D] condition or `None` (= null condition everywhere),
+    /// * `cond`: [B,F,cond_dim] condition ([`Denoiser::condition`]) or `None` (= null
+    ///   condition everywhere),
     /// * `cond_keep`: [B] f32, 1 = use `cond`, 0 = use the learned null condition.
     pub fn forward(&self, x_t: &Tensor, t: &Tensor, cond: Option<&Tensor>, cond_keep: &Tensor) -> candle_core::Result<Tensor> {
         self.forward_masked(x_t, t, cond, cond_keep, None)
@@ -407,17 +439,21 @@ impl Denoiser {
         let null = self.null_cond.narrow(0, 0, f)?;
         // The residual base B: the condition where it is kept, zero (the mean pose) elsewhere.
         let mut base = None;
+        let cd = self.cfg.cond_dim();
         let cond = match cond {
-            None => null.unsqueeze(0)?.broadcast_as((b, f, fd))?,
+            None => null.unsqueeze(0)?.broadcast_as((b, f, cd))?,
             Some(c) => {
-                // keep*cond + (1-keep)*null, per sample; the null part as a [B,1]x[1,F*D]
+                if c.dims3()? != (b, f, cd) {
+                    candle_core::bail!("cond is {:?}, model expects [{b},{f},{cd}]", c.dims());
+                }
+                // keep*cond + (1-keep)*null, per sample; the null part as a [B,1]x[1,F*C]
                 // product so its gradient is one matmul rather than a sum over the batch.
                 let keep = cond_keep.to_dtype(DType::F32)?.reshape((b, 1, 1))?;
                 let drop = (1.0 - &keep)?.reshape((b, 1))?;
                 let kept = c.broadcast_mul(&keep)?;
-                let nulls = drop.matmul(&null.reshape((1, f * fd))?)?.reshape((b, f, fd))?;
+                let nulls = drop.matmul(&null.reshape((1, f * cd))?)?.reshape((b, f, cd))?;
                 let mixed = (&kept + nulls)?;
-                base = Some(kept);
+                base = Some(if cd == fd { kept } else { kept.narrow(2, 0, fd)? });
                 mixed
             }
         };
@@ -559,7 +595,7 @@ pub fn read_saved_config(dir: &Path) -> anyhow::Result<SavedModelConfig> {
 pub fn flops_per_forward(cfg: &ModelConfig, batch: usize) -> u64 {
     let (b, f, d, fd, ff) = (batch as u64, cfg.window_len as u64, cfg.d_model as u64, cfg.feature_dim as u64, cfg.d_ff as u64);
     let tokens = b * f;
-    let input = 2 * tokens * (2 * fd) * d;
+    let input = 2 * tokens * (fd + cfg.cond_dim() as u64) * d;
     let time = 2 * b * d * d * 2;
     let per_layer = 2 * tokens * d * (3 * d) // qkv
         + 2 * b * f * f * d // scores, all heads

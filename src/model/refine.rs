@@ -15,10 +15,10 @@ use candle_core::{Device, Tensor};
 use rand_chacha::ChaCha8Rng;
 
 use crate::model::baselines;
-use crate::model::diffusion;
 use crate::model::cleanup::Cleanup;
+use crate::model::diffusion;
 use crate::model::key_shaping::{amplify_detail, gain_fade, key_nearness, soften_keys};
-pub use crate::model::window::{carry_weight, joint_dims, tolerance_row, MethodParams, ModelKey, WindowProblem};
+pub use crate::model::window::{carry_weight, joint_dims, posed_channels, tolerance_row, MethodParams, ModelKey, WindowProblem};
 use crate::model::{Cancelled, Denoiser, Prior};
 use crate::motion::features::{self, Normalizer, FEATURE_DIM, MODEL_FPS, ROOT_DIMS};
 use crate::motion::kinematics::{mat_to_6d, sixd_to_mat};
@@ -89,13 +89,7 @@ impl SamplerSummary {
 impl SamplerConfig {
     /// 50 DDIM steps, refinement every 5 steps: 10 refinement events, as the paper's N=100 of 1000.
     pub fn fast() -> SamplerConfig {
-        SamplerConfig {
-            kind: SamplerKind::Ddim,
-            steps: 50,
-            refine_every: 5,
-            ground_fix: true,
-            cleanup: Cleanup::default(),
-        }
+        SamplerConfig { kind: SamplerKind::Ddim, steps: 50, refine_every: 5, ground_fix: true, cleanup: Cleanup::default() }
     }
     /// The paper's sampler: 1000 DDPM steps, refinement every 100.
     pub fn paper() -> SamplerConfig {
@@ -298,6 +292,15 @@ pub fn sample_window(
     let keyed =
         |refined: &[Vec<f32>]| -> Vec<(i64, Vec<f32>)> { problem.keys.iter().zip(refined).map(|(k, r)| (k.frame, r.clone())).collect() };
     let mut x_cond = to_tensor(&normalized(norm, &build_condition(&keyed(&refined), &problem.carried, frames)), 1, frames)?;
+    // What R reads: X, and the posed channels if the model has them (they do not change).
+    let posed = if model.config().posed_dim > 0 {
+        let keys: Vec<(f64, [bool; NUM_JOINTS])> = problem.keys.iter().map(|k| (k.frame as f64, k.posed)).collect();
+        let carried: Vec<usize> = problem.carried.iter().map(|(f, _)| *f).collect();
+        Some(Tensor::from_vec(posed_channels(&keys, &carried, frames), (1, frames, NUM_JOINTS), &Device::Cpu)?)
+    } else {
+        None
+    };
+    let mut r_cond = model.condition(&x_cond, posed.as_ref())?;
     let masks = baselines::KeyMasks::new(problem, frames, norm, method);
     let one = Tensor::new(&[1f32], &Device::Cpu)?;
     let zero = Tensor::new(&[0f32], &Device::Cpu)?;
@@ -316,19 +319,20 @@ pub fn sample_window(
         let x0 = match method {
             MethodParams::Refine { running } => {
                 if step % sampler.refine_every == 0 {
-                    let (r, u) = forward_r_and_u(model, x_t, &x_cond, t, &both_keep)?;
+                    let (r, u) = forward_r_and_u(model, x_t, &r_cond, t, &both_keep)?;
                     let u_raw = raw(norm, &u)?;
                     refine_keys(problem, &mut refined, &u_raw, running, sampler.ground_fix);
                     let x = build_condition(&keyed(&refined), &problem.carried, frames);
                     x_cond = to_tensor(&normalized(norm, &x), 1, frames)?;
+                    r_cond = model.condition(&x_cond, posed.as_ref())?;
                     r
                 } else {
-                    model.forward(x_t, &tt, Some(&x_cond), &one)?
+                    model.forward(x_t, &tt, Some(&r_cond), &one)?
                 }
             }
-            MethodParams::NoTolerance | MethodParams::Inbetween => model.forward(x_t, &tt, Some(&x_cond), &one)?,
+            MethodParams::NoTolerance | MethodParams::Inbetween => model.forward(x_t, &tt, Some(&r_cond), &one)?,
             MethodParams::Blend | MethodParams::SoftMask { .. } => {
-                let (r, u) = forward_r_and_u(model, x_t, &x_cond, t, &both_keep)?;
+                let (r, u) = forward_r_and_u(model, x_t, &r_cond, t, &both_keep)?;
                 masks.blend(&r, &u)?
             }
             MethodParams::Guidance { w } => masks.guided_x0(model, x_t, t, w, &zero)?,
@@ -421,10 +425,11 @@ pub fn lock_feet_and_smooth_legs(rows: &mut [f32], cleanup: &Cleanup) {
     }
 }
 
-/// R (with condition X) and U (null condition) on the same noisy motion, as one batch of two.
-fn forward_r_and_u(model: &Denoiser, x_t: &Tensor, x_cond: &Tensor, t: usize, keep: &Tensor) -> Result<(Tensor, Tensor)> {
+/// R (with its condition, [`Denoiser::condition`]) and U (null condition) on the same noisy
+/// motion, as one batch of two.
+fn forward_r_and_u(model: &Denoiser, x_t: &Tensor, r_cond: &Tensor, t: usize, keep: &Tensor) -> Result<(Tensor, Tensor)> {
     let x2 = Tensor::cat(&[x_t, x_t], 0)?;
-    let c2 = Tensor::cat(&[x_cond, x_cond], 0)?;
+    let c2 = Tensor::cat(&[r_cond, r_cond], 0)?;
     let t2 = Tensor::new(&[t as f32, t as f32], &Device::Cpu)?;
     let out = model.forward(&x2, &t2, Some(&c2), keep)?;
     Ok((out.narrow(0, 0, 1)?, out.narrow(0, 1, 1)?))

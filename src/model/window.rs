@@ -89,6 +89,23 @@ pub fn carry_weight(i: usize, n: usize) -> f32 {
     0.5 * (1.0 + (std::f32::consts::PI * i as f32 / n.max(1) as f32).cos())
 }
 
+/// The condition's posed channels over `frames` frames ([`crate::model::ModelConfig::posed_dim`]),
+/// [frames × NUM_JOINTS]: 1 where the keys pose a joint, 0 where they leave it at the rest pose,
+/// interpolated between keys as X is. On the carried frames of a long shot (`carried_frames`,
+/// in order) a cross-fade to 1, as X fades to the previous window's motion there.
+pub fn posed_channels(keys: &[(f64, [bool; NUM_JOINTS])], carried_frames: &[usize], frames: usize) -> Vec<f32> {
+    let rows: Vec<(f64, [f32; NUM_JOINTS])> = keys.iter().map(|(f, posed)| (*f, posed.map(|p| p as u8 as f32))).collect();
+    let rows: Vec<(f64, &[f32])> = rows.iter().map(|(f, r)| (*f, r.as_slice())).collect();
+    let mut out = features::interpolate_rows(&rows, frames, NUM_JOINTS);
+    for (i, &f) in carried_frames.iter().enumerate() {
+        let w = carry_weight(i, carried_frames.len());
+        for v in &mut out[f * NUM_JOINTS..(f + 1) * NUM_JOINTS] {
+            *v = w + (1.0 - w) * *v;
+        }
+    }
+    out
+}
+
 /// A [1, frames, FEATURE_DIM] tensor (masks and their target values).
 pub(crate) fn mask_tensor(values: Vec<f32>, frames: usize) -> Result<Tensor> {
     Ok(Tensor::from_vec(values, (1, frames, FEATURE_DIM), &Device::Cpu)?)

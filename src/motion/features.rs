@@ -167,15 +167,20 @@ impl Normalizer {
 /// the last key. `keys` are (frame, row) pairs, need not be sorted, and may lie outside the
 /// window (a key past the end still steers the frames before it).
 pub fn interpolate_keys(keys: &[(f64, &[f32])], frames: usize) -> Vec<f32> {
+    interpolate_rows(keys, frames, FEATURE_DIM)
+}
+
+/// As [`interpolate_keys`], for rows of any `width` (every key's row has that many values).
+pub fn interpolate_rows(keys: &[(f64, &[f32])], frames: usize, width: usize) -> Vec<f32> {
     let mut sorted: Vec<(f64, &[f32])> = keys.to_vec();
     sorted.sort_by(|a, b| a.0.total_cmp(&b.0));
-    let mut out = vec![0.0f32; frames * FEATURE_DIM];
+    let mut out = vec![0.0f32; frames * width];
     if sorted.is_empty() {
         return out;
     }
     for f in 0..frames {
         let ff = f as f64;
-        let row = &mut out[f * FEATURE_DIM..(f + 1) * FEATURE_DIM];
+        let row = &mut out[f * width..(f + 1) * width];
         match sorted.iter().position(|k| k.0 >= ff) {
             Some(0) => row.copy_from_slice(sorted[0].1),
             None => row.copy_from_slice(sorted[sorted.len() - 1].1),
@@ -183,7 +188,7 @@ pub fn interpolate_keys(keys: &[(f64, &[f32])], frames: usize) -> Vec<f32> {
                 let (fa, a) = sorted[n - 1];
                 let (fb, b) = sorted[n];
                 let w = if fb == fa { 1.0 } else { ((ff - fa) / (fb - fa)) as f32 };
-                for i in 0..FEATURE_DIM {
+                for i in 0..width {
                     row[i] = a[i] + w * (b[i] - a[i]);
                 }
             }

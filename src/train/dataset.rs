@@ -16,6 +16,7 @@ use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
+use crate::model::window::posed_channels;
 use crate::model::Progress;
 use crate::motion::bvh::Bvh;
 use crate::motion::features::{self, Normalizer, FEATURE_DIM};
@@ -224,6 +225,9 @@ pub struct MocapDataset {
     /// Share of training keys posed partially ([`random_key_condition`]), in [0, 1]; 0 until a
     /// trainer sets it.
     pub partial_keys: f64,
+    /// Give R's condition its posed channels ([`crate::model::ModelConfig::posed_dim`]); false
+    /// until a trainer sets it.
+    pub posed_channels: bool,
 }
 
 fn cache_key(data_dir: &Path, files: &[PathBuf], manifest_text: &str) -> u64 {
@@ -298,6 +302,7 @@ impl MocapDataset {
             test_windows,
             normalizer: Normalizer { mean: vec![0.0; FEATURE_DIM], std: vec![1.0; FEATURE_DIM] },
             partial_keys: 0.0,
+            posed_channels: false,
         };
         ds.normalizer = ds.fit_normalizer();
         ds
@@ -378,26 +383,36 @@ pub fn unpose(row: &mut [f32], posed: &[bool; NUM_JOINTS]) {
 /// with probability `partial_keys` poses only [`random_posed_joints`], as a blocking does and
 /// as the benchmark's blocking does: trained on full poses alone, R follows an unposed joint's
 /// rest pose like a key and holds it still.
-pub fn random_key_condition(rng: &mut ChaCha8Rng, clip: &[f32], valid: usize, partial_keys: f64) -> Vec<f32> {
+pub fn random_key_condition(rng: &mut ChaCha8Rng, clip: &[f32], valid: usize, partial_keys: f64) -> KeyCondition {
     let max_keys = valid.clamp(1, 10);
     let count = rng.gen_range(2.min(max_keys)..=max_keys);
     let mut frames: Vec<usize> = rand::seq::index::sample(rng, valid, count).into_vec();
     frames.sort_unstable();
-    let keys: Vec<(f64, Vec<f32>)> = frames
+    let keys: Vec<(f64, Vec<f32>, [bool; NUM_JOINTS])> = frames
         .iter()
         .map(|&f| {
             let shift = rng.gen_range(-KEY_SHIFT_FRAMES..=KEY_SHIFT_FRAMES);
             let placed = (f as i64 + shift).clamp(0, valid as i64 - 1) as usize;
             let mut pose = clip[f * FEATURE_DIM..(f + 1) * FEATURE_DIM].to_vec();
+            let mut posed = [true; NUM_JOINTS];
             // No draw when every key is full, so runs before this option replay exactly.
             if partial_keys > 0.0 && rng.gen_bool(partial_keys) {
-                unpose(&mut pose, &random_posed_joints(rng));
+                posed = random_posed_joints(rng);
+                unpose(&mut pose, &posed);
             }
-            (placed as f64, pose)
+            (placed as f64, pose, posed)
         })
         .collect();
-    let keys: Vec<(f64, &[f32])> = keys.iter().map(|(f, pose)| (*f, pose.as_slice())).collect();
-    features::interpolate_keys(&keys, WINDOW)
+    let poses: Vec<(f64, &[f32])> = keys.iter().map(|(f, pose, _)| (*f, pose.as_slice())).collect();
+    let posed: Vec<(f64, [bool; NUM_JOINTS])> = keys.iter().map(|(f, _, posed)| (*f, *posed)).collect();
+    KeyCondition { x: features::interpolate_keys(&poses, WINDOW), posed: posed_channels(&posed, &[], WINDOW) }
+}
+
+/// R's condition for one training window, raw: X [WINDOW × FEATURE_DIM] and its posed channels
+/// [WINDOW × NUM_JOINTS] ([`posed_channels`]).
+pub struct KeyCondition {
+    pub x: Vec<f32>,
+    pub posed: Vec<f32>,
 }
 
 impl BatchSource for MocapDataset {
@@ -410,6 +425,13 @@ impl BatchSource for MocapDataset {
     fn normalisation(&self) -> (Vec<f32>, Vec<f32>) {
         (self.normalizer.mean.clone(), self.normalizer.std.clone())
     }
+    fn posed_dim(&self) -> usize {
+        if self.posed_channels {
+            NUM_JOINTS
+        } else {
+            0
+        }
+    }
     fn sample(&self, rng: &mut ChaCha8Rng, batch: usize, split: Split) -> Batch {
         let windows = match split {
             Split::Train => &self.train_windows,
@@ -417,6 +439,7 @@ impl BatchSource for MocapDataset {
         };
         let mut x0 = Vec::with_capacity(batch * WINDOW * FEATURE_DIM);
         let mut cond = Vec::with_capacity(batch * WINDOW * FEATURE_DIM);
+        let mut posed = Vec::with_capacity(batch * WINDOW * self.posed_dim());
         let mut mask = Vec::with_capacity(batch * WINDOW);
         for _ in 0..batch {
             let (t, s, v) = windows[rng.gen_range(0..windows.len())];
@@ -425,12 +448,15 @@ impl BatchSource for MocapDataset {
             let (mut w, m) = self.window(t, s, v, mirror, yaw);
             let mut c = random_key_condition(rng, &w, v, self.partial_keys);
             self.normalizer.normalize(&mut w);
-            self.normalizer.normalize(&mut c);
+            self.normalizer.normalize(&mut c.x);
             x0.extend_from_slice(&w);
-            cond.extend_from_slice(&c);
+            cond.extend_from_slice(&c.x);
+            if self.posed_channels {
+                posed.extend_from_slice(&c.posed);
+            }
             mask.extend_from_slice(&m);
         }
-        Batch { batch, x0, cond, mask }
+        Batch { batch, x0, cond, posed, mask }
     }
 }
 

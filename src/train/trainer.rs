@@ -26,6 +26,9 @@ pub struct Batch {
     pub x0: Vec<f32>,
     /// Condition X (linear interpolation of keys), normalised, shape [batch, frames, dim].
     pub cond: Vec<f32>,
+    /// The condition's posed channels, shape [batch, frames, posed_dim]; empty when the source
+    /// has none ([`BatchSource::posed_dim`] 0).
+    pub posed: Vec<f32>,
     /// 1.0 for real frames, 0.0 for padding, shape [batch, frames].
     pub mask: Vec<f32>,
 }
@@ -38,6 +41,10 @@ pub trait BatchSource {
     fn window_len(&self) -> usize;
     /// Per-feature normalisation (mean, std) the batches were normalised with; saved beside the weights.
     fn normalisation(&self) -> (Vec<f32>, Vec<f32>);
+    /// Posed channels per frame in each batch's condition ([`ModelConfig::posed_dim`]).
+    fn posed_dim(&self) -> usize {
+        0
+    }
     /// Draws a batch. Must be a pure function of the rng state (for exact resume).
     fn sample(&self, rng: &mut rand_chacha::ChaCha8Rng, batch: usize, split: Split) -> Batch;
 }
@@ -363,12 +370,20 @@ impl LossScale {
 
 fn prepare(batch: &Batch, frames: usize, dim: usize, sched: &Schedule, cond_drop: f32, rng: &mut ChaCha8Rng) -> anyhow::Result<Prepared> {
     let b = batch.batch;
-    if batch.x0.len() != b * frames * dim || batch.cond.len() != b * frames * dim || batch.mask.len() != b * frames {
+    let posed_dim = batch.posed.len() / (b * frames).max(1);
+    if batch.x0.len() != b * frames * dim
+        || batch.cond.len() != b * frames * dim
+        || batch.posed.len() != b * frames * posed_dim
+        || batch.mask.len() != b * frames
+    {
         bail!("batch buffers do not match [{b},{frames},{dim}]");
     }
     let dev = Device::Cpu;
     let x0 = Tensor::from_slice(&batch.x0, (b, frames, dim), &dev)?;
-    let cond = Tensor::from_slice(&batch.cond, (b, frames, dim), &dev)?;
+    let mut cond = Tensor::from_slice(&batch.cond, (b, frames, dim), &dev)?;
+    if posed_dim > 0 {
+        cond = Tensor::cat(&[&cond, &Tensor::from_slice(&batch.posed, (b, frames, posed_dim), &dev)?], 2)?;
+    }
     let mask = Tensor::from_slice(&batch.mask, (b, frames), &dev)?;
     let ts: Vec<usize> = (0..b).map(|_| rng.gen_range(0..sched.timesteps())).collect();
     let keep: Vec<f32> = (0..b).map(|_| if rng.gen::<f32>() < cond_drop { 0.0 } else { 1.0 }).collect();
@@ -621,6 +636,9 @@ pub fn train_with_progress(
         Some(s) => s.model.clone(),
         None => opts.model.clone(),
     };
+    if source.posed_dim() != model_cfg.posed_dim {
+        bail!("the data gives {} posed channels but the model reads {}", source.posed_dim(), model_cfg.posed_dim);
+    }
     let (mut model, mut varmap) = Denoiser::fresh(&model_cfg, opts.seed)?;
     let (mean, std) = source.normalisation();
     model.set_meta(ModelMeta { norm_mean: mean, norm_std: std, schedule: opts.schedule.clone() });
@@ -856,7 +874,7 @@ pub fn measure_speed(cfg: &ModelConfig, reps: usize, threads: usize) -> anyhow::
     let mut rng = ChaCha8Rng::seed_from_u64(1);
     let (f, d) = (cfg.window_len, cfg.feature_dim);
     let x = randn_tensor(&mut rng, &[1, f, d])?;
-    let c = randn_tensor(&mut rng, &[1, f, d])?;
+    let c = model.condition(&randn_tensor(&mut rng, &[1, f, d])?, None)?;
     let t = Tensor::new(&[500u32], &Device::Cpu)?;
     let keep = Tensor::new(&[1f32], &Device::Cpu)?;
     let median = |mut v: Vec<f64>| {
@@ -877,6 +895,7 @@ pub fn measure_speed(cfg: &ModelConfig, reps: usize, threads: usize) -> anyhow::
         batch: b,
         x0: crate::model::diffusion::randn_vec(&mut rng, b * f * d),
         cond: crate::model::diffusion::randn_vec(&mut rng, b * f * d),
+        posed: vec![1.0; b * f * cfg.posed_dim],
         mask: vec![1.0; b * f],
     };
     let mut opt = AdamW::new(&varmap)?;
@@ -925,6 +944,7 @@ mod tests {
             batch: b,
             x0: crate::model::diffusion::randn_vec(&mut rng, b * f * d),
             cond: crate::model::diffusion::randn_vec(&mut rng, b * f * d),
+            posed: Vec::new(),
             mask,
         };
         let p = prepare(&batch, f, d, &Schedule::cosine(1000), 0.3, &mut rng)?;

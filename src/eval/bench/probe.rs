@@ -100,10 +100,10 @@ fn window_rng(seed: u64, i: usize, stream: u64) -> ChaCha8Rng {
     ChaCha8Rng::seed_from_u64(seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ (0x9B0E_u64 << 40) ^ (stream << 32) ^ i as u64)
 }
 
-/// R's training condition for each raw window: [`random_key_condition`] from a rng seeded with
-/// (seed, i). Raw features, like the windows.
+/// R's training condition for each raw window: [`random_key_condition`] (full-pose keys) from a
+/// rng seeded with (seed, i). Raw features, like the windows; its posed channels are all 1.
 pub fn probe_conditions(windows: &[Vec<f32>], seed: u64) -> Vec<Vec<f32>> {
-    windows.iter().enumerate().map(|(i, w)| random_key_condition(&mut window_rng(seed, i, 0), w, w.len() / FEATURE_DIM, 0.0)).collect()
+    windows.iter().enumerate().map(|(i, w)| random_key_condition(&mut window_rng(seed, i, 0), w, w.len() / FEATURE_DIM, 0.0).x).collect()
 }
 
 /// The probe with the prior's own model: R keeps the condition, U gets the null condition.
@@ -120,7 +120,8 @@ pub fn denoiser_probe(
         let b = t.len();
         let tt = Tensor::from_vec(t.iter().map(|&t| t as f32).collect::<Vec<f32>>(), b, &Device::Cpu)?;
         let keep = Tensor::from_vec(vec![if cond.is_some() { 1f32 } else { 0.0 }; b], b, &Device::Cpu)?;
-        Ok(prior.model.forward(x_t, &tt, cond, &keep)?)
+        let cond = cond.map(|x| prior.model.condition(x, None)).transpose()?;
+        Ok(prior.model.forward(x_t, &tt, cond.as_ref(), &keep)?)
     };
     denoiser_probe_with(prior, windows, &conds, opts, seed, progress, &mut forward)
 }
