@@ -286,6 +286,7 @@ fn run_bench_writes_the_table() {
         for (k, v) in [
             ("ke_left", r.ke_left),
             ("ke_right", r.ke_right),
+            ("ke_rot", r.ke_rot),
             ("joint_speed", r.joint_speed),
             ("joint_speed_ratio", r.joint_speed_ratio),
             ("pose_speed_fd", r.pose_speed_fd),
@@ -296,7 +297,7 @@ fn run_bench_writes_the_table() {
     }
     // The interpolated keys pass through the keys: (almost) no key error.
     for r in &report.interpolated {
-        assert!(r.ke < 0.01 && r.ke_all < 0.01, "{}: KE {} / {}", r.method, r.ke, r.ke_all);
+        assert!(r.ke < 0.01 && r.ke_all < 0.01 && r.ke_rot < 0.01, "{}: KE {} / {} / {}°", r.method, r.ke, r.ke_all, r.ke_rot);
     }
     let f = &report.reference;
     assert!(f.joint_speed > 0.0 && f.pose_speed_fd_floor.is_finite() && f.ke_left.is_finite() && f.ke_right.is_finite());
@@ -321,6 +322,7 @@ fn run_bench_writes_the_table() {
         "speed ÷ real",
         "PS-FD",
         "KE L",
+        "KE rot °",
         "Targets (issue",
         "| joint speed ÷ real in 0.9–1.1 |",
     ] {
@@ -346,6 +348,7 @@ fn run_bench_writes_the_table() {
             "ke_all",
             "ke_left",
             "ke_right",
+            "ke_rot",
             "joint_speed",
             "joint_speed_ratio",
             "pose_speed_fd",

@@ -146,6 +146,25 @@ fn key_error_is_root_relative_and_counts_posed_and_all_joints() {
     assert!(key_error(&m, &[]).0.is_nan());
 }
 
+#[test]
+fn key_rotation_error_counts_the_posed_joints_own_rotations_only() {
+    use unblock::motion::metrics::key_rotation_error;
+    let m = motion(20, |_| [0.0, 85.0, 0.0]);
+    // The key bends the (unposed) chest by 40° and turns the posed left forearm by 30°: the
+    // forearm's position moves with the chest, its own rotation error is 30°.
+    let (chest, fore) = (index_of("chest").unwrap(), index_of("lForeArm").unwrap());
+    let mut rot = [IDENTITY; NUM_JOINTS];
+    rot[chest] = axis_rotation(0, 40.0);
+    rot[fore] = axis_rotation(1, 30.0);
+    let keys = [key(5, rot, &["lForeArm", "hip"]), key(99, rot, &["lForeArm"])]; // frame 99: skipped
+    assert!(close(key_rotation_error(&m, &keys), 15.0, 1e-9), "{}", key_rotation_error(&m, &keys));
+    let mut bent = m.clone();
+    bent.rot[5][chest] = axis_rotation(0, 40.0);
+    assert!(close(key_rotation_error(&bent, &keys), 15.0, 1e-9));
+    assert!(key_error(&bent, &keys).0 < key_error(&m, &keys).0, "the chest moves the forearm's position");
+    assert!(key_rotation_error(&m, &[key(5, rot, &[])]).is_nan());
+}
+
 fn randn(rng: &mut ChaCha8Rng) -> f64 {
     // Box-Muller.
     let u: f64 = rng.gen_range(1e-12..1.0);

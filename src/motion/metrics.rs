@@ -248,6 +248,27 @@ pub fn key_error(m: &CanonicalMotion, keys: &[KeyPose]) -> (f64, f64) {
     (mean(posed_sum, posed_n), mean(all_sum, all_n))
 }
 
+/// Key rotation error, degrees: the angle between each posed joint's rotation in the key and in
+/// the output at the key's frame (each joint's own rotation, the hip's in world orientation),
+/// mean over (key, posed joint) pairs. These rotations are what an animator posed; [`key_error`]'s
+/// positions also move with every unposed joint above a posed one (the spine above a posed
+/// shoulder). Keys past the end of `m` are skipped; NaN when nothing is left to average.
+pub fn key_rotation_error(m: &CanonicalMotion, keys: &[KeyPose]) -> f64 {
+    use crate::motion::kinematics::{mat_mul, rotation_angle_deg, transpose};
+    let (mut sum, mut n) = (0.0, 0usize);
+    for key in keys.iter().filter(|k| k.frame < m.len()) {
+        for j in (0..NUM_JOINTS).filter(|&j| key.posed[j]) {
+            sum += rotation_angle_deg(&mat_mul(&transpose(&key.rot[j]), &m.rot[key.frame][j]));
+            n += 1;
+        }
+    }
+    if n == 0 {
+        f64::NAN
+    } else {
+        sum / n as f64
+    }
+}
+
 /// Key error by body side, metres: as [`key_error`] over the posed joints, split into the left
 /// side's joints (names starting with `l`: collar, arm, hand, leg, foot) and the right side's
 /// (`r`). Returns (left, right), each a mean over (key, joint) pairs; NaN for a side no key poses.

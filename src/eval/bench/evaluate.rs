@@ -5,7 +5,8 @@
 //!
 //! Metrics per window, at the model rate ([`crate::motion::metrics`]): foot skate, jitter, key
 //! error against the blocking keys at their authored frames (posed joints as `ke`, all 19 as
-//! `ke_all`, the posed joints of each side as `ke_left` / `ke_right`), mean joint speed in the
+//! `ke_all`, the posed joints of each side as `ke_left` / `ke_right`; the posed joints' rotation
+//! error as `ke_rot`), mean joint speed in the
 //! hip's frame, per-frame pose-speed features (for the pose-speed FD against the real windows)
 //! and the [`crate::eval::encoder`] embedding (for FID, with a 95% bootstrap interval).
 //!
@@ -69,6 +70,8 @@ pub(crate) struct ClipScores {
     pub ke_all: f64,
     pub ke_left: f64,
     pub ke_right: f64,
+    /// Posed joints' rotation error at the keys, degrees.
+    pub ke_rot: f64,
     /// Mean joint speed in the hip's frame, m/s.
     pub joint_speed: f64,
 }
@@ -94,6 +97,7 @@ pub(crate) fn score(window: &[f32], case: &Case) -> Scored {
             ke_all,
             ke_left,
             ke_right,
+            ke_rot: metrics::key_rotation_error(&m, &keys),
             joint_speed: metrics::local_joint_speed(&m),
         },
         pose_speed: metrics::pose_speed_features(&m),
@@ -155,6 +159,7 @@ pub(crate) fn mean_scores<'a>(s: impl Iterator<Item = &'a ClipScores> + Clone) -
         ke_all: mean(s.clone().map(|x| x.ke_all)),
         ke_left: mean(s.clone().map(|x| x.ke_left)),
         ke_right: mean(s.clone().map(|x| x.ke_right)),
+        ke_rot: mean(s.clone().map(|x| x.ke_rot)),
         joint_speed: mean(s.map(|x| x.joint_speed)),
     }
 }

@@ -54,6 +54,10 @@ pub struct BenchRow {
     /// Key error over the posed joints of the right side (r*), metres.
     #[serde(default)]
     pub ke_right: f64,
+    /// Angle between the posed joints' rotations and the key's at the authored frames, degrees
+    /// (0 in reports before it).
+    #[serde(default)]
+    pub ke_rot: f64,
     /// Mean joint speed in the hip's frame, m/s.
     #[serde(default)]
     pub joint_speed: f64,
@@ -84,6 +88,8 @@ pub struct ReferenceRow {
     pub ke_left: f64,
     #[serde(default)]
     pub ke_right: f64,
+    #[serde(default)]
+    pub ke_rot: f64,
     /// Mean joint speed in the hip's frame, m/s.
     #[serde(default)]
     pub joint_speed: f64,
@@ -314,6 +320,7 @@ fn table_of(
         ke_all: means.ke_all,
         ke_left: means.ke_left,
         ke_right: means.ke_right,
+        ke_rot: means.ke_rot,
         joint_speed: means.joint_speed,
         pose_speed_fd_floor: ps_floor,
     };
@@ -331,6 +338,7 @@ fn table_of(
             ke_all: s.means.ke_all,
             ke_left: s.means.ke_left,
             ke_right: s.means.ke_right,
+            ke_rot: s.means.ke_rot,
             joint_speed: s.means.joint_speed,
             joint_speed_ratio: s.means.joint_speed / reference.joint_speed,
             pose_speed_fd: s.pose_speed_fd,
@@ -365,11 +373,11 @@ impl<'a> View<'a> {
 
 fn table_markdown(v: &View) -> String {
     let mut s = String::new();
-    s.push_str("| Method | FootSkate ↓ | Jitter ↓ | FID ↓ [95% CI] | KE ↓ | KE(all) ↓ | KE L | KE R | speed ÷ real | PS-FD ↓ | s/clip |\n");
-    s.push_str("|---|---|---|---|---|---|---|---|---|---|---|\n");
+    s.push_str("| Method | FootSkate ↓ | Jitter ↓ | FID ↓ [95% CI] | KE ↓ | KE(all) ↓ | KE L | KE R | KE rot ° | speed ÷ real | PS-FD ↓ | s/clip |\n");
+    s.push_str("|---|---|---|---|---|---|---|---|---|---|---|---|\n");
     for (row, note) in v.rows.iter().map(|r| (r, "")).chain(v.interpolated.iter().map(|r| (r, " (keys, no model)"))) {
         s.push_str(&format!(
-            "| {}{note} | {} | {} | {} [{}, {}] | {} | {} | {} | {} | {} | {} | {} |\n",
+            "| {}{note} | {} | {} | {} [{}, {}] | {} | {} | {} | {} | {} | {} | {} | {} |\n",
             row.method,
             sig3(row.footskate),
             sig3(row.jitter),
@@ -380,6 +388,7 @@ fn table_markdown(v: &View) -> String {
             sig3(row.ke_all),
             sig3(row.ke_left),
             sig3(row.ke_right),
+            sig3(row.ke_rot),
             sig3(row.joint_speed_ratio),
             sig3(row.pose_speed_fd),
             sig3(row.seconds_per_clip)
@@ -387,7 +396,7 @@ fn table_markdown(v: &View) -> String {
     }
     let f = v.reference;
     s.push_str(&format!(
-        "| real clips (reference) | {} | {} | floor {} [{}, {}] | {} | {} | {} | {} | 1 = {} m/s | floor {} | - |\n",
+        "| real clips (reference) | {} | {} | floor {} [{}, {}] | {} | {} | {} | {} | {} | 1 = {} m/s | floor {} | - |\n",
         sig3(f.footskate),
         sig3(f.jitter),
         sig3(f.fid_floor),
@@ -397,6 +406,7 @@ fn table_markdown(v: &View) -> String {
         sig3(f.ke_all),
         sig3(f.ke_left),
         sig3(f.ke_right),
+        sig3(f.ke_rot),
         sig3(f.joint_speed),
         sig3(f.pose_speed_fd_floor)
     ));
@@ -412,7 +422,7 @@ pub fn markdown(r: &BenchReport) -> String {
     s.push_str(&format!("- blocking: {MIN_KEYS}-{MAX_KEYS} keys >= {MIN_KEY_GAP} frames apart, random important joints posed (hip always), rest unposed, keys moved up to ±{MAX_KEY_SHIFT} frames\n"));
     s.push_str(&format!("- sampler: {}\n", r.sampler.describe()));
     s.push_str(&format!("- model: {}; FID encoder: {}; FID interval: 95% bootstrap, {} reps\n", r.model, r.encoder, r.fid_bootstrap_reps));
-    s.push_str("- units: FootSkate = fraction of contact foot-frames sliding > 0.5 m/s; Jitter m/s³; KE m (root-relative joint positions at the authored key frames; KE over posed joints, KE(all) over all 19, KE L / KE R over the posed joints of the left / right side)\n");
+    s.push_str("- units: FootSkate = fraction of contact foot-frames sliding > 0.5 m/s; Jitter m/s³; KE m (root-relative joint positions at the authored key frames; KE over posed joints, KE(all) over all 19, KE L / KE R over the posed joints of the left / right side); KE rot ° = the posed joints' own rotations at the authored key frames against the key's, degrees (the positions also move with unposed joints above a posed one: a bent spine moves a posed shoulder)\n");
     s.push_str("- speed ÷ real: mean joint speed in the hip's frame ÷ the real clips'; PS-FD: Fréchet distance of per-frame joint positions in the hip's frame (m) and their speeds (m/s) against the real windows (no learned encoder); floors: real clips against training-split windows\n");
     s.push_str(&format!("- {}: `unblock detail`'s default tolerances (the paper's rows give every joint one c)\n", defaults_label()));
     s.push_str("- linear / spline: the blocking keys interpolated per BVH channel after an Euler filter (linear; Catmull-Rom), as a DCC does, no model\n\n");
