@@ -922,7 +922,8 @@ fn the_cleanup_flags_help_gives_the_defaults_the_sampler_uses() {
         let paragraph = &text[..text[2..].find(" --").map_or(text.len(), |i| i + 2)];
         assert!(paragraph.contains(&format!("default {})", default.unwrap())), "{paragraph}");
     }
-    assert!(help.contains(&format!("else {}; at most {}", d.detail_gain, unblock::model::key_shaping::MAX_DETAIL_GAIN)), "{help}");
+    assert!(help.contains(&format!("(default {};", d.detail_gain)), "{help}");
+    assert!(help.contains(&format!("at most {})", unblock::model::key_shaping::MAX_DETAIL_GAIN)), "{help}");
 }
 
 #[test]
@@ -944,4 +945,15 @@ fn a_model_with_posed_channels_details_with_every_method_and_a_long_shot() {
             assert_eq!(done.bvh.num_frames(), shot.bvh.num_frames(), "{file}, {name}");
         }
     }
+}
+
+#[test]
+fn a_cleanup_request_turns_the_foot_lock_off_but_never_on() {
+    use unblock::detail::CleanupRequest;
+    let mut off = Cleanup::OFF;
+    CleanupRequest::default().apply(&mut off);
+    assert_eq!(off, Cleanup::OFF);
+    let mut on = Cleanup::default();
+    CleanupRequest { no_foot_lock: true, ..CleanupRequest::default() }.apply(&mut on);
+    assert_eq!(on, Cleanup { foot_lock: false, ..Cleanup::default() });
 }

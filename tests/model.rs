@@ -351,3 +351,23 @@ fn posed_channels_widen_the_condition_train_and_reach_the_prediction() -> anyhow
     assert!(model.forward(&x, &t, Some(&c), &keep).is_err());
     Ok(())
 }
+
+#[test]
+fn posed_dim_is_left_out_of_old_configs_and_a_prior_refuses_an_odd_count() -> anyhow::Result<()> {
+    // Models without posed channels keep their config.json, hence their fingerprint.
+    assert!(!serde_json::to_string(&tiny())?.contains("posed_dim"));
+    let posed = ModelConfig { posed_dim: 2, ..tiny() };
+    let text = serde_json::to_string(&posed)?;
+    assert!(text.contains("\"posed_dim\":2"));
+    assert_eq!(serde_json::from_str::<ModelConfig>(&text)?, posed);
+    // Refinement gives one channel per joint or none: another count is refused on load.
+    use unblock::motion::features::FEATURE_DIM;
+    let dir = tempfile::tempdir()?;
+    let (mut m, _) = Denoiser::fresh(&ModelConfig { posed_dim: 5, ..ModelConfig::tiny(FEATURE_DIM, 60) }, 0)?;
+    m.meta.norm_mean = vec![0.0; FEATURE_DIM];
+    m.meta.norm_std = vec![1.0; FEATURE_DIM];
+    m.save(dir.path())?;
+    let err = unblock::model::Prior::load(dir.path()).err().expect("5 posed channels refused");
+    assert!(format!("{err:#}").contains("5 posed channels"), "{err:#}");
+    Ok(())
+}

@@ -74,8 +74,8 @@ pub struct CleanupRequest {
     #[serde(default)]
     pub key_soften_hz: Option<f64>,
     /// Factor on the motion the model adds between the keys: 1 leaves it as the model made it,
-    /// more is livelier, less is closer to the keys' interpolation (default: the sidecar's
-    /// `[sampler] detail_gain`, else 1.5; at most 3).
+    /// more is livelier, less is closer to the keys' interpolation (default 1.5; `detail`
+    /// takes the sidecar's `[sampler] detail_gain` first; at most 3).
     #[arg(long)]
     #[serde(default)]
     pub detail_gain: Option<f32>,
@@ -112,9 +112,12 @@ impl CleanupRequest {
         Ok(())
     }
 
-    /// These overrides over `cleanup`: the foot lock, and each cut-off they name (0: off).
+    /// These overrides over `cleanup`: the foot lock off if they say so, each cut-off they
+    /// name (0: off), the gain.
     pub fn apply(&self, cleanup: &mut Cleanup) {
-        cleanup.foot_lock = !self.no_foot_lock;
+        if self.no_foot_lock {
+            cleanup.foot_lock = false;
+        }
         for (hz, cutoff) in [
             (self.root_path_hz, &mut cleanup.root_path_hz),
             (self.rotation_hz, &mut cleanup.rotation_hz),

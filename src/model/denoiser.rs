@@ -85,11 +85,18 @@ pub struct ModelConfig {
     #[serde(default)]
     pub prediction: Prediction,
     /// Condition channels after X, one per joint: how much of X there each joint's keys pose
-    /// (1 posed, 0 left at the rest pose, interpolated between keys as X is). Without them R
-    /// cannot tell an unposed joint's rest pose from a key, so keys it was trained to doubt it
-    /// follows loosely. 0: none (every model before them).
-    #[serde(default)]
+    /// as authored (1 posed, 0 left at the rest pose, interpolated between keys as X is).
+    /// Without them R cannot tell an unposed joint's rest pose from a key, so keys it was
+    /// trained to doubt it follows loosely. In training an unposed joint's X is the rest pose;
+    /// in sampling, refinement moves it towards U's proposal and its channel stays 0. 0: none
+    /// (every model before them; left out of `config.json`, so their files and fingerprints
+    /// are unchanged).
+    #[serde(default, skip_serializing_if = "is_zero")]
     pub posed_dim: usize,
+}
+
+fn is_zero(n: &usize) -> bool {
+    *n == 0
 }
 
 impl ModelConfig {

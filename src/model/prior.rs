@@ -8,6 +8,7 @@ use anyhow::{bail, Context, Result};
 use crate::model::diffusion::Schedule;
 use crate::model::{Denoiser, CONFIG_FILE, MODEL_FILE};
 use crate::motion::features::{Normalizer, FEATURE_DIM};
+use crate::motion::skeleton::NUM_JOINTS;
 
 /// The shipped model, compiled in so an installed binary works from any folder.
 const BUILTIN_CONFIG: &str = include_str!("../../models/default/config.json");
@@ -46,6 +47,10 @@ impl Prior {
     fn from_model(model: Denoiser, source: String) -> Result<Prior> {
         if model.meta.norm_mean.len() != FEATURE_DIM {
             bail!("{source}: model has no normalisation statistics for {FEATURE_DIM} features");
+        }
+        let posed = model.config().posed_dim;
+        if posed != 0 && posed != NUM_JOINTS {
+            bail!("{source}: model reads {posed} posed channels; refinement gives 0 or one per joint ({NUM_JOINTS})");
         }
         let normalizer = Normalizer { mean: model.meta.norm_mean.clone(), std: model.meta.norm_std.clone() };
         let schedule = Schedule::from_config(&model.meta.schedule);

@@ -637,7 +637,11 @@ pub fn train_with_progress(
         None => opts.model.clone(),
     };
     if source.posed_dim() != model_cfg.posed_dim {
-        bail!("the data gives {} posed channels but the model reads {}", source.posed_dim(), model_cfg.posed_dim);
+        bail!(
+            "the data gives {} posed channels but the model reads {} (`unblock train --posed-channels` gives them; a run resumes with the flag it started with)",
+            source.posed_dim(),
+            model_cfg.posed_dim
+        );
     }
     let (mut model, mut varmap) = Denoiser::fresh(&model_cfg, opts.seed)?;
     let (mean, std) = source.normalisation();
