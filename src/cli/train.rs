@@ -5,6 +5,7 @@ use std::time::Duration;
 
 use anyhow::{Context, Result};
 use unblock::eval::encoder;
+use unblock::model::denoiser::read_saved_config;
 use unblock::model::ModelConfig;
 use unblock::motion::features::{FEATURE_DIM, WINDOW};
 use unblock::train::dataset::{self, MocapDataset};
@@ -65,7 +66,7 @@ pub struct TrainArgs {
     pub partial_keys: f64,
     /// Tell R which joints each key poses: the condition gets one channel per joint (1 posed,
     /// 0 at the rest pose, interpolated between keys), so R need not doubt posed joints to
-    /// ignore unposed ones. A model trained with it needs it on every resume.
+    /// ignore unposed ones. A resumed run keeps what its checkpoint was trained with.
     #[arg(long)]
     pub posed_channels: bool,
     /// Threads each step's batch is split over (0: every core). Another count gives the same
@@ -94,7 +95,9 @@ pub fn train(a: &TrainArgs) -> Result<()> {
     let data = data_dir(&a.data);
     let mut ds = load(&data, &a.cache)?;
     ds.partial_keys = a.partial_keys;
-    ds.posed_channels = a.posed_channels;
+    // A resumed run continues with its checkpoint's condition, as with its model shape.
+    let resumed_posed = a.resume && read_saved_config(&a.out).is_ok_and(|saved| saved.model.posed_dim > 0);
+    ds.posed_channels = a.posed_channels || resumed_posed;
     eprint!("{}", ds.summary());
     let model = match a.size {
         ModelSize::Default => ModelConfig::default_cpu(FEATURE_DIM, WINDOW),
