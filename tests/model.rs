@@ -15,7 +15,14 @@ const DIM: usize = 6;
 
 /// Sinusoids with random phase and frequency per feature; test split uses other phases.
 /// The last window of every batch is padded in its final 3 frames, so masking is exercised.
-struct Sines;
+/// With `posed`, the condition has two posed channels per frame: [1, 0] where it copies the
+/// window exactly, [0, 1] where it leaves it at zero (each window one or the other).
+struct Sines {
+    posed: bool,
+}
+
+const SINES: Sines = Sines { posed: false };
+const POSED_SINES: Sines = Sines { posed: true };
 
 impl BatchSource for Sines {
     fn feature_dim(&self) -> usize {
@@ -26,6 +33,13 @@ impl BatchSource for Sines {
     }
     fn normalisation(&self) -> (Vec<f32>, Vec<f32>) {
         (vec![0.0; DIM], vec![1.0; DIM])
+    }
+    fn posed_dim(&self) -> usize {
+        if self.posed {
+            2
+        } else {
+            0
+        }
     }
     fn sample(&self, rng: &mut ChaCha8Rng, batch: usize, split: Split) -> Batch {
         let offset = if split == Split::Test { 0.5 } else { 0.0 };
@@ -44,7 +58,20 @@ impl BatchSource for Sines {
                 mask.push(if padded { 0.0 } else { 1.0 });
             }
         }
-        Batch { batch, x0, cond, posed: Vec::new(), mask }
+        let mut posed = Vec::new();
+        if self.posed {
+            for w in 0..batch {
+                let copied = rng.gen_bool(0.5);
+                let window = w * FRAMES * DIM..(w + 1) * FRAMES * DIM;
+                for (c, x) in cond[window.clone()].iter_mut().zip(&x0[window]) {
+                    *c = if copied { *x } else { 0.0 };
+                }
+                for _ in 0..FRAMES {
+                    posed.extend_from_slice(if copied { &[1.0, 0.0] } else { &[0.0, 1.0] });
+                }
+            }
+        }
+        Batch { batch, x0, cond, posed, mask }
     }
 }
 
@@ -81,7 +108,7 @@ fn max_abs_diff(a: &Tensor, b: &Tensor) -> anyhow::Result<f32> {
 #[test]
 fn loss_falls_over_50_steps() -> anyhow::Result<()> {
     let dir = tempfile::tempdir()?;
-    let summary = train(&Sines, &opts(dir.path(), 50))?;
+    let summary = train(&SINES, &opts(dir.path(), 50))?;
     assert_eq!(summary.steps, 50);
     let rows = read_log(&dir.path().join("log.csv"))?;
     let losses: Vec<f64> = rows.iter().filter_map(|r| r.train_loss).collect();
@@ -121,11 +148,11 @@ fn save_load_is_bit_identical() -> anyhow::Result<()> {
 fn resume_continues_the_same_run() -> anyhow::Result<()> {
     let straight = tempfile::tempdir()?;
     let resumed = tempfile::tempdir()?;
-    let a = train(&Sines, &opts(straight.path(), 20))?;
+    let a = train(&SINES, &opts(straight.path(), 20))?;
 
     let mut first = opts(resumed.path(), 20);
     first.stop_after = Some(10); // as if killed right after the step-10 checkpoint
-    assert_eq!(train(&Sines, &first)?.steps, 10);
+    assert_eq!(train(&SINES, &first)?.steps, 10);
     // A killed run may have logged past its checkpoint; resume must drop such rows.
     std::fs::OpenOptions::new()
         .append(true)
@@ -133,7 +160,7 @@ fn resume_continues_the_same_run() -> anyhow::Result<()> {
         .and_then(|mut f| std::io::Write::write_all(&mut f, b"11,9.9,,0.001,1.0\n"))?;
     let mut second = opts(resumed.path(), 20);
     second.resume = true;
-    let b = train(&Sines, &second)?;
+    let b = train(&SINES, &second)?;
 
     assert_eq!(b.steps, 20);
     assert_eq!(a.final_train_loss.to_bits(), b.final_train_loss.to_bits());
@@ -149,7 +176,7 @@ fn resume_continues_the_same_run() -> anyhow::Result<()> {
     assert_eq!(la.iter().map(key).collect::<Vec<_>>(), lb.iter().map(key).collect::<Vec<_>>());
 
     // Starting fresh over an existing checkpoint is refused rather than overwriting it.
-    assert!(train(&Sines, &opts(straight.path(), 20)).is_err());
+    assert!(train(&SINES, &opts(straight.path(), 20)).is_err());
     Ok(())
 }
 
@@ -164,7 +191,7 @@ fn threads_split_the_batch_without_changing_the_run() -> anyhow::Result<()> {
         let mut o = opts(dir, 10);
         o.threads = threads;
         o.jerk_weight = 1.0;
-        train(&Sines, &o)?;
+        train(&SINES, &o)?;
         Ok(read_log(&dir.join("log.csv"))?.iter().flat_map(|r| [r.train_loss, r.test_loss]).flatten().collect())
     };
     let (a, b) = (run(one.path(), 1)?, run(three.path(), 3)?);
@@ -288,51 +315,17 @@ fn speed_report_default_cpu() -> anyhow::Result<()> {
     Ok(())
 }
 
-/// [`Sines`] whose condition says, per frame, which of two channels is "posed": channel 0
-/// marks the features the condition copies exactly, channel 1 those it leaves at zero.
-struct PosedSines;
-
-impl BatchSource for PosedSines {
-    fn feature_dim(&self) -> usize {
-        DIM
-    }
-    fn window_len(&self) -> usize {
-        FRAMES
-    }
-    fn normalisation(&self) -> (Vec<f32>, Vec<f32>) {
-        (vec![0.0; DIM], vec![1.0; DIM])
-    }
-    fn posed_dim(&self) -> usize {
-        2
-    }
-    fn sample(&self, rng: &mut ChaCha8Rng, batch: usize, split: Split) -> Batch {
-        let mut b = Sines.sample(rng, batch, split);
-        b.posed = Vec::with_capacity(batch * FRAMES * 2);
-        for w in 0..batch {
-            let posed = rng.gen_bool(0.5);
-            for f in 0..FRAMES {
-                let row = (w * FRAMES + f) * DIM;
-                for d in 0..DIM {
-                    b.cond[row + d] = if posed { b.x0[row + d] } else { 0.0 };
-                }
-                b.posed.extend_from_slice(if posed { &[1.0, 0.0] } else { &[0.0, 1.0] });
-            }
-        }
-        b
-    }
-}
-
 #[test]
 fn posed_channels_widen_the_condition_train_and_reach_the_prediction() -> anyhow::Result<()> {
     let cfg = ModelConfig { posed_dim: 2, ..tiny() };
     assert_eq!(cfg.cond_dim(), DIM + 2);
     // A source and a model that disagree on the channels are refused before any step.
     let dir = tempfile::tempdir()?;
-    let err = train(&PosedSines, &opts(dir.path(), 5)).unwrap_err();
+    let err = train(&POSED_SINES, &opts(dir.path(), 5)).unwrap_err();
     assert!(err.to_string().contains("posed channels"), "{err}");
 
     let dir = tempfile::tempdir()?;
-    let summary = train(&PosedSines, &TrainOptions { model: cfg.clone(), ..opts(dir.path(), 30) })?;
+    let summary = train(&POSED_SINES, &TrainOptions { model: cfg.clone(), ..opts(dir.path(), 30) })?;
     assert!(summary.final_train_loss.is_finite());
     let model = Denoiser::load(dir.path())?;
     assert_eq!(model.config().posed_dim, 2);
