@@ -200,7 +200,7 @@ fn methods_are_the_table_rows_and_filter() {
     assert_eq!(
         labels,
         [
-            "refine posed=0.85 unposed=0.5",
+            "refine posed=0.85 unposed=0.3",
             "refine c=0.85",
             "refine c=0.5",
             "no-tolerance",
@@ -222,7 +222,19 @@ fn methods_are_the_table_rows_and_filter() {
     assert!(matches!(two[1].1, MethodParams::NoTolerance));
     assert!(pick(&["nonsense"]).unwrap_err().to_string().contains("refine c=0.85"));
     assert_eq!(select_methods(table_methods(), None).unwrap().len(), 11);
-    assert_eq!(pick(&["refine posed=0.85 unposed=0.5"]).unwrap()[0].2, KeyTolerance::DETAIL_DEFAULTS);
+    assert_eq!(pick(&["refine posed=0.85 unposed=0.3"]).unwrap()[0].2, KeyTolerance::DETAIL_DEFAULTS);
+    // Refine rows at tolerances the table lacks are added after its rows, labelled as asked.
+    let extra = pick(&["refine posed=0.9 unposed=1", "no-tolerance", "refine-running c=0.7"]).unwrap();
+    assert_eq!(
+        extra.iter().map(|m| m.0.as_str()).collect::<Vec<_>>(),
+        ["no-tolerance", "refine posed=0.9 unposed=1", "refine-running c=0.7"]
+    );
+    assert_eq!(extra[1].2, KeyTolerance::PosedUnposed { posed: 0.9, unposed: 1.0 });
+    assert!(matches!(extra[2].1, MethodParams::Refine { running: true }));
+    assert_eq!(extra[2].2, KeyTolerance::Uniform(0.7));
+    for bad in ["refine c=1.5", "refine posed=0.9", "refine c=0.5 extra", "blend c=0.7", "refine unposed=1 posed=0.9"] {
+        assert!(pick(&[bad]).is_err(), "{bad}");
+    }
 }
 
 #[test]

@@ -151,7 +151,7 @@ fn empty_file_gives_defaults() {
         assert_eq!(s.seed, None);
         assert_eq!(s.tolerance, d.tolerance);
         assert_eq!(s.tolerance.posed, 0.85);
-        assert_eq!(s.tolerance.unposed, 0.5);
+        assert_eq!(s.tolerance.unposed, 0.3);
         assert!(s.tolerance.joints.is_empty());
         assert_eq!(s.sampler, d.sampler);
         assert_eq!(s.sampler.kind, SamplerKind::Ddim);
@@ -164,11 +164,11 @@ fn empty_file_gives_defaults() {
         assert_eq!(s.rig, d.rig);
         assert!(s.rig.map.is_empty() && s.rig.up.is_none() && s.rig.unit.is_none());
         assert_eq!(s.tolerance(0, "hip", true), 0.85);
-        assert_eq!(s.tolerance(0, "hip", false), 0.5);
+        assert_eq!(s.tolerance(0, "hip", false), 0.3);
     }
     let d = Sidecar::default();
     assert_eq!(d.tolerance(3, "anything", true), 0.85);
-    assert_eq!(d.tolerance(3, "anything", false), 0.5);
+    assert_eq!(d.tolerance(3, "anything", false), 0.3);
     assert!(d.extra_posed(3).is_empty());
 }
 

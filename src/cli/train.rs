@@ -60,6 +60,11 @@ pub struct TrainArgs {
     /// Weight of the jerk (third frame difference) error next to the x0 error.
     #[arg(long, default_value_t = 0.0)]
     pub jerk_weight: f32,
+    /// Timestep from which the jerk term has its full weight; below it the weight falls with the
+    /// noise variance, to 0 at t = 0, so that near clean input the denoiser keeps the detail it
+    /// sees (0: full weight at every t).
+    #[arg(long, default_value_t = 0)]
+    pub jerk_full_at: usize,
     /// Share of R's training keys that pose only some joints, the rest at the rest pose, as a
     /// blocking does (0: every key a full pose, as in Goel et al.).
     #[arg(long, default_value_t = 0.0)]
@@ -114,6 +119,7 @@ pub fn train(a: &TrainArgs) -> Result<()> {
     opts.cond_drop = a.cond_drop;
     opts.ema_decay = a.ema;
     opts.jerk_weight = a.jerk_weight;
+    opts.jerk_full_at = a.jerk_full_at;
     opts.threads = a.threads;
     let mut bar = Bar::new("train", Duration::ZERO);
     let summary = trainer::train_with_progress(&ds, &opts, &mut bar)?;

@@ -124,7 +124,7 @@ impl Shot {
     }
 
     /// Tolerance C of every canonical joint of a key: `--tolerance` if given, else the sidecar's
-    /// (or its defaults: 0.85 posed, 0.5 unposed).
+    /// (or its defaults: 0.85 posed, 0.3 unposed).
     pub fn key_tolerance(&self, key: &blocking::Key, uniform: Option<f32>) -> [f32; NUM_JOINTS] {
         let defaults = Sidecar::default();
         let sidecar = self.sidecar.as_ref().unwrap_or(&defaults);

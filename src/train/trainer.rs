@@ -97,6 +97,11 @@ pub struct TrainOptions {
     /// parameterisation to cancel the noise it would otherwise pass through (jitter).
     #[serde(default)]
     pub jerk_weight: f32,
+    /// Timestep from which the jerk term has its full weight; below it the weight falls with the
+    /// noise variance 1 − ᾱ_t, to 0 at t = 0. Near clean input the denoiser should give back the
+    /// detail it sees, which a full jerk term smooths away. 0: full weight at every t.
+    #[serde(default)]
+    pub jerk_full_at: usize,
     /// Decay of the exponential moving average of the weights kept for sampling (saved in
     /// `out_dir/ema/`); 0 keeps none.
     #[serde(default)]
@@ -137,6 +142,7 @@ impl TrainOptions {
             cond_drop: 0.15,
             velocity_weight: 1.0,
             jerk_weight: 0.0,
+            jerk_full_at: 0,
             ema_decay: 0.999,
             seed: 0,
             checkpoint_every: 500,
@@ -343,6 +349,30 @@ struct Prepared {
     /// False when every frame is real: the attention mask can then be skipped.
     has_padding: bool,
     scale: LossScale,
+    /// Each window's noise variance 1 − ᾱ_t.
+    noise_var: Vec<f64>,
+}
+
+/// The loss terms' weights: [`TrainOptions`]'s, with the jerk term's ramp resolved on the schedule.
+#[derive(Clone, Copy, Debug)]
+struct LossWeights {
+    velocity: f32,
+    jerk: f32,
+    /// Noise variance from which the jerk term has its full weight (0: at every t).
+    jerk_full_noise_var: f64,
+}
+
+impl LossWeights {
+    fn of(opts: &TrainOptions, sched: &Schedule) -> Self {
+        let full_at = opts.jerk_full_at.min(sched.timesteps() - 1);
+        let jerk_full_noise_var = if opts.jerk_full_at == 0 { 0.0 } else { 1.0 - sched.alphas_cumprod[full_at] };
+        LossWeights { velocity: opts.velocity_weight, jerk: opts.jerk_weight, jerk_full_noise_var }
+    }
+
+    /// Per-window factors on the jerk term, `None` when every window has the full weight.
+    fn jerk_ramp(&self, noise_var: &[f64]) -> Option<Vec<f32>> {
+        (self.jerk_full_noise_var > 0.0).then(|| noise_var.iter().map(|v| (v / self.jerk_full_noise_var).min(1.0) as f32).collect())
+    }
 }
 
 /// Denominators of the loss terms: element counts of the real frames and of the runs of
@@ -400,6 +430,7 @@ fn prepare(batch: &Batch, frames: usize, dim: usize, sched: &Schedule, cond_drop
         mask,
         has_padding: batch.mask.iter().any(|&m| m == 0.0),
         scale: LossScale::of(&batch.mask, frames, dim),
+        noise_var: ts.iter().map(|&t| 1.0 - sched.alphas_cumprod[t]).collect(),
     })
 }
 
@@ -416,6 +447,7 @@ impl Prepared {
             has_padding: self.has_padding && mask.flatten_all()?.to_vec1::<f32>()?.contains(&0.0),
             mask,
             scale: self.scale,
+            noise_var: self.noise_var[start..start + len].to_vec(),
         })
     }
 }
@@ -426,8 +458,7 @@ fn loss_and_gradients(
     model: &Denoiser,
     opt: &AdamW,
     p: &Prepared,
-    velocity_weight: f32,
-    jerk_weight: f32,
+    weights: LossWeights,
     threads: usize,
 ) -> anyhow::Result<(f64, Vec<Tensor>)> {
     let b = p.x0.dim(0)?;
@@ -435,7 +466,7 @@ fn loss_and_gradients(
     let shard = |i: usize| -> anyhow::Result<(f64, Vec<Tensor>)> {
         let (start, end) = (i * b / threads, (i + 1) * b / threads);
         let part = if threads == 1 { None } else { Some(p.shard(start, end - start)?) };
-        let loss = loss_of(model, part.as_ref().unwrap_or(p), velocity_weight, jerk_weight)?;
+        let loss = loss_of(model, part.as_ref().unwrap_or(p), weights)?;
         let value = loss.to_scalar::<f32>()? as f64;
         Ok((value, opt.gradients(&loss.backward()?)?))
     };
@@ -470,24 +501,28 @@ pub fn training_threads(threads: usize) -> usize {
     }
 }
 
-/// Masked MSE on x0, plus `velocity_weight` times the masked MSE of first frame differences
-/// and `jerk_weight` times that of third differences.
-fn loss_of(model: &Denoiser, p: &Prepared, velocity_weight: f32, jerk_weight: f32) -> candle_core::Result<Tensor> {
+/// Masked MSE on x0, plus the velocity weight times the masked MSE of first frame differences
+/// and the jerk weight (ramped per window by its noise level) times that of third differences.
+fn loss_of(model: &Denoiser, p: &Prepared, weights: LossWeights) -> candle_core::Result<Tensor> {
     let mask = if p.has_padding { Some(&p.mask) } else { None };
     let x0_hat = model.forward_masked(&p.x_t, &p.t, Some(&p.cond), &p.keep, mask)?;
     let error = (&x0_hat - &p.x0)?;
     let mut loss = (error.sqr()?.broadcast_mul(&p.mask.unsqueeze(2)?)?.sum_all()? / p.scale.frames)?;
-    for (order, weight, count) in [(1, velocity_weight, p.scale.velocity), (3, jerk_weight, p.scale.jerk)] {
+    let jerk_ramp = weights.jerk_ramp(&p.noise_var).map(|r| Tensor::from_vec(r, p.noise_var.len(), p.mask.device())).transpose()?;
+    for (order, weight, count, window_weights) in
+        [(1, weights.velocity, p.scale.velocity, None), (3, weights.jerk, p.scale.jerk, jerk_ramp.as_ref())]
+    {
         if weight != 0.0 {
-            loss = (loss + (difference_sq_sum(&error, &p.mask, order)? * (weight as f64 / count))?)?;
+            loss = (loss + (difference_sq_sum(&error, &p.mask, order, window_weights)? * (weight as f64 / count))?)?;
         }
     }
     Ok(loss)
 }
 
 /// Sum of squares of the `order`-th frame difference of `error` [b, f, d], over runs of
-/// `order + 1` frames that are all real (mask [b, f]); zero when the window is too short.
-fn difference_sq_sum(error: &Tensor, mask: &Tensor, order: usize) -> candle_core::Result<Tensor> {
+/// `order + 1` frames that are all real (mask [b, f]), each window's times its weight in
+/// `window_weights` [b] if given; zero when the window is too short.
+fn difference_sq_sum(error: &Tensor, mask: &Tensor, order: usize, window_weights: Option<&Tensor>) -> candle_core::Result<Tensor> {
     let f = error.dim(1)?;
     if f <= order {
         return Tensor::zeros((), error.dtype(), error.device());
@@ -497,6 +532,9 @@ fn difference_sq_sum(error: &Tensor, mask: &Tensor, order: usize) -> candle_core
         let n = f - k - 1;
         diff = (diff.narrow(1, 1, n)? - diff.narrow(1, 0, n)?)?;
         valid = (valid.narrow(1, 1, n)? * valid.narrow(1, 0, n)?)?;
+    }
+    if let Some(w) = window_weights {
+        valid = valid.broadcast_mul(&w.unsqueeze(1)?)?;
     }
     diff.sqr()?.broadcast_mul(&valid.unsqueeze(2)?)?.sum_all()
 }
@@ -550,7 +588,7 @@ fn evaluate(model: &Denoiser, source: &dyn BatchSource, opts: &TrainOptions, sch
     for _ in 0..opts.eval_batches {
         let batch = source.sample(&mut rng, opts.batch_size, Split::Test);
         let p = prepare(&batch, source.window_len(), source.feature_dim(), sched, opts.cond_drop, &mut rng)?;
-        total += loss_of(model, &p, opts.velocity_weight, opts.jerk_weight)?.to_scalar::<f32>()? as f64;
+        total += loss_of(model, &p, LossWeights::of(opts, sched))?.to_scalar::<f32>()? as f64;
     }
     Ok(total / opts.eval_batches as f64)
 }
@@ -710,7 +748,7 @@ pub fn train_with_progress(
         let mut rng = step_rng(opts.seed, s);
         let batch = source.sample(&mut rng, opts.batch_size, Split::Train);
         let p = prepare(&batch, frames, dim, &sched, opts.cond_drop, &mut rng)?;
-        let (loss_v, grads) = loss_and_gradients(&model, &opt, &p, opts.velocity_weight, opts.jerk_weight, threads)?;
+        let (loss_v, grads) = loss_and_gradients(&model, &opt, &p, LossWeights::of(opts, &sched), threads)?;
         if !loss_v.is_finite() {
             bail!("loss became {loss_v} at step {s}");
         }
@@ -909,7 +947,7 @@ pub fn measure_speed(cfg: &ModelConfig, reps: usize, threads: usize) -> anyhow::
     for i in 0..=train_reps {
         let t0 = Instant::now();
         let p = prepare(&batch, f, d, &sched, 0.15, &mut rng)?;
-        let (_, grads) = loss_and_gradients(&model, &opt, &p, 1.0, 1.0, threads)?;
+        let (_, grads) = loss_and_gradients(&model, &opt, &p, LossWeights { velocity: 1.0, jerk: 1.0, jerk_full_noise_var: 0.0 }, threads)?;
         opt.step(&grads, 1e-4, 0.01, 1.0)?;
         if i > 0 {
             steps.push(t0.elapsed().as_secs_f64() * 1e3);
@@ -951,9 +989,12 @@ mod tests {
             posed: Vec::new(),
             mask,
         };
-        let p = prepare(&batch, f, d, &Schedule::cosine(1000), 0.3, &mut rng)?;
-        let (whole, whole_grads) = loss_and_gradients(&model, &opt, &p, 1.0, 1.0, 1)?;
-        let (split, split_grads) = loss_and_gradients(&model, &opt, &p, 1.0, 1.0, 3)?;
+        let sched = Schedule::cosine(1000);
+        let p = prepare(&batch, f, d, &sched, 0.3, &mut rng)?;
+        let opts = TrainOptions { jerk_weight: 1.0, jerk_full_at: 200, ..TrainOptions::new("unused", cfg.clone(), 1) };
+        let weights = LossWeights::of(&opts, &sched);
+        let (whole, whole_grads) = loss_and_gradients(&model, &opt, &p, weights, 1)?;
+        let (split, split_grads) = loss_and_gradients(&model, &opt, &p, weights, 3)?;
         assert!((whole - split).abs() < 1e-5 * whole, "loss {whole} whole, {split} in shards");
         for (g1, g3) in whole_grads.iter().zip(&split_grads) {
             let scale = g1.abs()?.max_all()?.to_scalar::<f32>()?.max(1e-3);
@@ -961,5 +1002,20 @@ mod tests {
             assert!(diff < 1e-4 * scale, "a gradient differs by {diff} (scale {scale})");
         }
         Ok(())
+    }
+
+    /// The jerk ramp: 0 at t = 0, rising with the noise variance, full from `jerk_full_at` on;
+    /// off (no per-window factors) when `jerk_full_at` is 0.
+    #[test]
+    fn jerk_weight_ramps_with_the_noise_variance() {
+        let sched = Schedule::cosine(1000);
+        let opts = TrainOptions { jerk_weight: 1.0, jerk_full_at: 200, ..TrainOptions::new("unused", ModelConfig::tiny(6, 12), 1) };
+        let var = |t: usize| 1.0 - sched.alphas_cumprod[t];
+        let ramp = LossWeights::of(&opts, &sched).jerk_ramp(&[0.0, var(50), var(200), var(900)]).unwrap();
+        assert_eq!(ramp[0], 0.0);
+        assert!(ramp[1] > 0.0 && ramp[1] < 0.2, "t = 50: {}", ramp[1]);
+        assert_eq!(&ramp[2..], &[1.0, 1.0]);
+        let off = TrainOptions { jerk_full_at: 0, ..opts };
+        assert!(LossWeights::of(&off, &sched).jerk_ramp(&[var(5)]).is_none());
     }
 }

@@ -18,7 +18,7 @@ pub const SOFTMASK_WIDTH_FRAMES: f32 = 0.5 * MODEL_FPS as f32;
 pub type BenchMethod = (String, MethodParams, KeyTolerance);
 
 /// Label of the row that details as `unblock detail` does by default: refine with posed joints
-/// at c = 0.85 and unposed ones at 0.5 (the paper's Table 1 uses one c on every joint).
+/// at c = 0.85 and unposed ones at 0.3 (the paper's Table 1 uses one c on every joint).
 pub fn defaults_label() -> String {
     format!("refine posed={DEFAULT_POSED_TOLERANCE} unposed={DEFAULT_UNPOSED_TOLERANCE}")
 }
@@ -44,7 +44,8 @@ pub fn table_methods() -> Vec<BenchMethod> {
 
 /// The methods whose label or method name is in `filter` (case-insensitive, entries may also be
 /// comma-separated lists; e.g. `refine c=0.5`, `softmask`, `no-tolerance`), in table order; all
-/// of them for `None`.
+/// of them for `None`. A refine row at tolerances the table does not hold (`refine c=0.95`,
+/// `refine-running posed=0.9 unposed=1`) is added after the table's rows.
 /// Unknown entries are an error listing the labels.
 pub fn select_methods(all: Vec<BenchMethod>, filter: Option<&[String]>) -> Result<Vec<BenchMethod>> {
     let Some(filter) = filter else {
@@ -52,15 +53,55 @@ pub fn select_methods(all: Vec<BenchMethod>, filter: Option<&[String]>) -> Resul
     };
     let norm = |s: &str| s.trim().to_lowercase();
     let wanted: Vec<String> = filter.iter().flat_map(|s| s.split(',')).map(norm).filter(|s| !s.is_empty()).collect();
+    let mut extra = Vec::new();
     for w in &wanted {
         if !all.iter().any(|(l, m, _)| norm(l) == *w || m.name() == w) {
-            let labels: Vec<&str> = all.iter().map(|(l, _, _)| l.as_str()).collect();
-            bail!("no benchmark method {w:?}; choose from: {} (or a method name)", labels.join(", "));
+            match refine_row(w) {
+                Some(row) => extra.push(row),
+                None => {
+                    let labels: Vec<&str> = all.iter().map(|(l, _, _)| l.as_str()).collect();
+                    bail!(
+                        "no benchmark method {w:?}; choose from: {} (or a method name, or a refine row at other \
+                         tolerances: \"refine c=C\", \"refine posed=P unposed=U\")",
+                        labels.join(", ")
+                    );
+                }
+            }
         }
     }
-    let out: Vec<BenchMethod> = all.into_iter().filter(|(l, m, _)| wanted.iter().any(|w| norm(l) == *w || m.name() == w)).collect();
+    let mut out: Vec<BenchMethod> = all.into_iter().filter(|(l, m, _)| wanted.iter().any(|w| norm(l) == *w || m.name() == w)).collect();
+    out.extend(extra);
     if out.is_empty() {
         bail!("the method filter selects no method");
     }
     Ok(out)
+}
+
+/// A refine row from its label, at any tolerances in [0, 1]: `refine[-running] c=C` or
+/// `refine[-running] posed=P unposed=U`. `None` for anything else.
+fn refine_row(label: &str) -> Option<BenchMethod> {
+    let mut words = label.split_whitespace();
+    let running = match words.next()? {
+        "refine" => false,
+        "refine-running" => true,
+        _ => return None,
+    };
+    let value = |word: Option<&str>, key: &str| -> Option<f32> {
+        let c: f32 = word?.strip_prefix(key)?.strip_prefix('=')?.parse().ok()?;
+        (0.0..=1.0).contains(&c).then_some(c)
+    };
+    let method = MethodParams::Refine { running };
+    let (first, second) = (words.next(), words.next());
+    let row = match second {
+        None => {
+            let c = value(first, "c")?;
+            (detail::method_label(&method, Some(c)), method, KeyTolerance::Uniform(c))
+        }
+        Some(_) => {
+            let (posed, unposed) = (value(first, "posed")?, value(second, "unposed")?);
+            let label = format!("{} posed={posed} unposed={unposed}", detail::method_label(&method, None));
+            (label, method, KeyTolerance::PosedUnposed { posed, unposed })
+        }
+    };
+    words.next().is_none().then_some(row)
 }
