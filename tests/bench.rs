@@ -223,6 +223,11 @@ fn methods_are_the_table_rows_and_filter() {
     assert!(pick(&["nonsense"]).unwrap_err().to_string().contains("refine c=0.85"));
     assert_eq!(select_methods(table_methods(), None).unwrap().len(), 11);
     assert_eq!(pick(&["refine posed=0.85 unposed=0.3"]).unwrap()[0].2, KeyTolerance::DETAIL_DEFAULTS);
+    // The KE target is judged on the rows whose posed joints have c = 0.85, swept ones too.
+    assert_eq!(posed_tolerance_of(&defaults_label()), Some(0.85));
+    assert_eq!(posed_tolerance_of("refine posed=0.85 unposed=0.2"), Some(0.85));
+    assert_eq!(posed_tolerance_of("refine-running c=0.5"), Some(0.5));
+    assert_eq!(posed_tolerance_of("blend c=0.85"), None);
     // Refine rows at tolerances the table lacks are added after its rows, labelled as asked.
     let extra = pick(&["refine posed=0.9 unposed=1", "no-tolerance", "refine-running c=0.7"]).unwrap();
     assert_eq!(
@@ -232,7 +237,17 @@ fn methods_are_the_table_rows_and_filter() {
     assert_eq!(extra[1].2, KeyTolerance::PosedUnposed { posed: 0.9, unposed: 1.0 });
     assert!(matches!(extra[2].1, MethodParams::Refine { running: true }));
     assert_eq!(extra[2].2, KeyTolerance::Uniform(0.7));
-    for bad in ["refine c=1.5", "refine posed=0.9", "refine c=0.5 extra", "blend c=0.7", "refine unposed=1 posed=0.9"] {
+    // The same row asked for twice, or spelt another way, runs once.
+    let same = pick(&["refine c=0.850", "refine  c=0.85", "refine posed=0.9 unposed=1", "refine posed=0.90 unposed=1.0"]).unwrap();
+    assert_eq!(same.iter().map(|m| m.0.as_str()).collect::<Vec<_>>(), ["refine c=0.85", "refine posed=0.9 unposed=1"]);
+    for bad in [
+        "refine c=1.5",
+        "refine posed=0.9",
+        "refine c=0.5 extra",
+        "refine posed=0.9 unposed=1 extra",
+        "blend c=0.7",
+        "refine unposed=1 posed=0.9",
+    ] {
         assert!(pick(&[bad]).is_err(), "{bad}");
     }
 }

@@ -24,8 +24,9 @@ pub struct BenchArgs {
     pub data: Option<PathBuf>,
     #[arg(long, default_value_t = 100)]
     pub clips: usize,
-    /// Methods to run, by label ("refine c=0.5") or name ("softmask"); default: all. The linear
-    /// and spline rows always run.
+    /// Methods to run, by label ("refine c=0.5") or name ("softmask"); default: all. Refine rows
+    /// also at tolerances the table lacks: "refine c=0.7", "refine posed=0.9 unposed=0.2",
+    /// "refine-running c=0.5". The linear and spline rows always run.
     #[arg(long, num_args = 1..)]
     pub methods: Option<Vec<String>>,
     #[arg(long, default_value_t = 0)]

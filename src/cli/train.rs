@@ -6,6 +6,7 @@ use std::time::Duration;
 use anyhow::{Context, Result};
 use unblock::eval::encoder;
 use unblock::model::denoiser::read_saved_config;
+use unblock::model::diffusion::ScheduleConfig;
 use unblock::model::ModelConfig;
 use unblock::motion::features::{FEATURE_DIM, WINDOW};
 use unblock::train::dataset::{self, MocapDataset};
@@ -61,7 +62,7 @@ pub struct TrainArgs {
     #[arg(long, default_value_t = 0.0)]
     pub jerk_weight: f32,
     /// Timestep from which the jerk term has its full weight; below it the weight falls with the
-    /// noise variance, to 0 at t = 0, so that near clean input the denoiser keeps the detail it
+    /// noise variance, to almost 0 at t = 0, so that near clean input the denoiser keeps the detail it
     /// sees (0: full weight at every t).
     #[arg(long, default_value_t = 0)]
     pub jerk_full_at: usize,
@@ -95,6 +96,9 @@ pub fn train(a: &TrainArgs) -> Result<()> {
     anyhow::ensure!(a.cond_drop.is_finite() && (0.0..=1.0).contains(&a.cond_drop), "--cond-drop must be in [0, 1]");
     anyhow::ensure!(a.ema.is_finite() && (0.0..1.0).contains(&a.ema), "--ema must be in [0, 1)");
     anyhow::ensure!(a.jerk_weight.is_finite() && a.jerk_weight >= 0.0, "--jerk-weight must be a number ≥ 0");
+    anyhow::ensure!(a.jerk_full_at == 0 || a.jerk_weight > 0.0, "--jerk-full-at ramps the jerk term: it needs --jerk-weight > 0");
+    let timesteps = ScheduleConfig::default().timesteps;
+    anyhow::ensure!(a.jerk_full_at < timesteps, "--jerk-full-at must be a timestep below {timesteps} (the schedule's length)");
     anyhow::ensure!(a.lr.is_finite() && a.lr > 0.0, "--lr must be a positive number");
     anyhow::ensure!(a.partial_keys.is_finite() && (0.0..=1.0).contains(&a.partial_keys), "--partial-keys must be in [0, 1]");
     let data = data_dir(&a.data);

@@ -111,7 +111,8 @@ pub const ROOT_PATH_HZ: f64 = 2.0;
 /// ([`key_shaping::DETAIL_GAIN`]) gave the speed back. With the gain (then still on the hips'
 /// rotation) and key softening, on all 100 clips, 8 Hz with legs at 5 Hz gave Jitter 144 and
 /// joint speed 0.950; legs at 4 Hz gave 137 and 0.934; rotations at 6 Hz as well gave 134 and
-/// 0.932 (README, Results). With the gain off the hips, the defaults give 123 and 0.928. Run after
+/// 0.932 (README, Results). With the gain off the hips, the defaults gave 123 and 0.928 (at unposed
+/// 0.3, the default since: 119 and 0.911). Run after
 /// the foot lock it would undo some of the pinning (6 Hz: FootSkate 0.21 → 0.23), so it runs
 /// before; only the legs are low-passed again after the lock ([`LEG_HZ`]), with a longer ease
 /// to give the pinning back.
@@ -134,7 +135,7 @@ pub const TRUNK_HZ: f64 = 4.0;
 /// (30 held-out clips, `examples/jitter_probe.rs`); without the lock both are at or under
 /// real's. Filtered after the lock, the planted ankles move a little, which the lock's longer
 /// ease ([`crate::motion::contact::EASE_S`]) more than gives back. On 30 held-out bench clips at `detail`'s
-/// default tolerances (README, Results), 8 / 6 / 5 / 4 Hz took Jitter 148 → 145 / 136 / 130 /
+/// default tolerances of the time (unposed 0.5; README, Results), 8 / 6 / 5 / 4 Hz took Jitter 148 → 145 / 136 / 130 /
 /// 125, FootSkate 0.137 → 0.140 / 0.140 / 0.144 / 0.155 and joint speed 0.918 → 0.916 / 0.909 /
 /// 0.901 / 0.884 × real; with the 0.4 s ease, 5 Hz gave 133, 0.096, 0.932. With the detail
 /// gain to make up the speed, 4 Hz (see [`ROTATION_HZ`]).

@@ -39,7 +39,8 @@ pub const KEY_NEIGHBOURHOOD_FRAMES: f64 = 2.5;
 pub const KEY_SOFTEN_HZ: f64 = 4.0;
 
 /// Default detail gain: the factor on the slow part of R's residual over X (1: as R made it).
-/// On all 100 bench clips at `detail`'s default tolerances (README, Results), rotations 6 Hz
+/// On all 100 bench clips at `detail`'s default tolerances of the time (unposed 0.5; README,
+/// Results), rotations 6 Hz
 /// and legs 4 Hz, gains 1.3 / 1.5 / 1.7 / 2.0 gave:
 /// - joint speed 0.895 / 0.928 / 0.962 / 1.02 × real;
 /// - Jitter 121 / 123 / 125 / 130 (target 127);
@@ -47,7 +48,8 @@ pub const KEY_SOFTEN_HZ: f64 = 4.0;
 ///
 /// Without the gain or the softening (rotations 8 Hz, legs 5 Hz) they were 0.888, 144 and 1.05.
 /// 1.5 is the smallest gain with a margin on the speed target, and it keeps one on the jitter
-/// target. The gain scales the residual, not the motion. Dance clips that R already moves at
+/// target. At unposed 0.3, the default since, it gives 0.911 × real on the 100 clips (Jitter
+/// 119) and 0.927 on all 388 held-out windows (122). The gain scales the residual, not the motion. Dance clips that R already moves at
 /// real speed come out at 1.05 × real, and locomotion at 0.84.
 pub const DETAIL_GAIN: f32 = 1.5;
 

@@ -26,7 +26,7 @@ pub const MIN_CONTACT_S: f64 = 0.1;
 pub const LOCK_SPEED_MS: f64 = 2.5;
 /// Time over which a pin is eased in before a contact and out after it, seconds. Chosen with
 /// the legs' low-pass after the lock ([`crate::model::cleanup::LEG_HZ`]) on 30 held-out bench
-/// clips at `detail`'s default tolerances (README, Results): 0.2 / 0.3 / 0.4 / 0.5 s with legs at
+/// clips at `detail`'s default tolerances of the time (unposed 0.5) (README, Results): 0.2 / 0.3 / 0.4 / 0.5 s with legs at
 /// 5 Hz gave FootSkate 0.144 / 0.115 / 0.096 / 0.085, Jitter 130 / 132 / 133 / 135, joint speed
 /// 0.901 / 0.917 / 0.932 / 0.945 × real and pose-speed FD 0.95 / 0.98 / 1.03 / 1.11. Before the
 /// pins' corrections were smoothed ([`PIN_SMOOTH_HZ`]) and the legs filtered, a longer ease
@@ -44,7 +44,7 @@ pub const MERGE_GAP_S: f64 = 0.15;
 /// from where the sampler put the ankle to where the pin holds it) in the eases; inside a plant
 /// the correction stays exact. Unfiltered, a pin's linear ease started and stopped its
 /// correction with a kink, and two pins whose eases overlap handed over with a step: after the other low-passes, the lock took the shins' and feet's jerk to 2.1–2.4× real's
-/// (`examples/jitter_probe.rs`). On 30 held-out bench clips at `detail`'s default tolerances
+/// (`examples/jitter_probe.rs`). On 30 held-out bench clips at `detail`'s default tolerances of the time (unposed 0.5)
 /// (README, Results), filtering every frame at 8 / 6 / 5 / 4 / 3 Hz took Jitter 162 → 159 / 149
 /// / 145 / 142 / 137, PS-FD 1.14 → 1.06 / 1.01 / 1.00 / 0.98 / 0.98, FootSkate 0.142 → 0.143 /
 /// 0.141 / 0.146 / 0.160 / 0.185 and joint speed 0.918 → 0.920 / 0.916 / 0.910 / 0.897 / 0.871

@@ -98,7 +98,7 @@ pub struct TrainOptions {
     #[serde(default)]
     pub jerk_weight: f32,
     /// Timestep from which the jerk term has its full weight; below it the weight falls with the
-    /// noise variance 1 − ᾱ_t, to 0 at t = 0. Near clean input the denoiser should give back the
+    /// noise variance 1 − ᾱ_t, to almost 0 at t = 0. Near clean input the denoiser should give back the
     /// detail it sees, which a full jerk term smooths away. 0: full weight at every t.
     #[serde(default)]
     pub jerk_full_at: usize,
@@ -990,7 +990,10 @@ mod tests {
             mask,
         };
         let sched = Schedule::cosine(1000);
-        let p = prepare(&batch, f, d, &sched, 0.3, &mut rng)?;
+        let mut p = prepare(&batch, f, d, &sched, 0.3, &mut rng)?;
+        // Windows on both sides of the jerk ramp's end (t = 200), so that the shards' factors
+        // differ and each shard must get its own windows' ones.
+        p.noise_var = [10, 100, 500, 50, 900].map(|t| 1.0 - sched.alphas_cumprod[t]).to_vec();
         let opts = TrainOptions { jerk_weight: 1.0, jerk_full_at: 200, ..TrainOptions::new("unused", cfg.clone(), 1) };
         let weights = LossWeights::of(&opts, &sched);
         let (whole, whole_grads) = loss_and_gradients(&model, &opt, &p, weights, 1)?;
@@ -1011,8 +1014,8 @@ mod tests {
         let sched = Schedule::cosine(1000);
         let opts = TrainOptions { jerk_weight: 1.0, jerk_full_at: 200, ..TrainOptions::new("unused", ModelConfig::tiny(6, 12), 1) };
         let var = |t: usize| 1.0 - sched.alphas_cumprod[t];
-        let ramp = LossWeights::of(&opts, &sched).jerk_ramp(&[0.0, var(50), var(200), var(900)]).unwrap();
-        assert_eq!(ramp[0], 0.0);
+        let ramp = LossWeights::of(&opts, &sched).jerk_ramp(&[var(0), var(50), var(200), var(900)]).unwrap();
+        assert!(ramp[0] < 0.01, "t = 0: {}", ramp[0]);
         assert!(ramp[1] > 0.0 && ramp[1] < 0.2, "t = 50: {}", ramp[1]);
         assert_eq!(&ramp[2..], &[1.0, 1.0]);
         let off = TrainOptions { jerk_full_at: 0, ..opts };

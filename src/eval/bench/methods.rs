@@ -45,27 +45,31 @@ pub fn table_methods() -> Vec<BenchMethod> {
 /// The methods whose label or method name is in `filter` (case-insensitive, entries may also be
 /// comma-separated lists; e.g. `refine c=0.5`, `softmask`, `no-tolerance`), in table order; all
 /// of them for `None`. A refine row at tolerances the table does not hold (`refine c=0.95`,
-/// `refine-running posed=0.9 unposed=1`) is added after the table's rows.
+/// `refine-running posed=0.9 unposed=1`) is added after the table's rows, once however often
+/// it is asked for; refine entries are compared by their tolerances (`refine c=0.850` is the
+/// table's `refine c=0.85`).
 /// Unknown entries are an error listing the labels.
 pub fn select_methods(all: Vec<BenchMethod>, filter: Option<&[String]>) -> Result<Vec<BenchMethod>> {
     let Some(filter) = filter else {
         return Ok(all);
     };
     let norm = |s: &str| s.trim().to_lowercase();
-    let wanted: Vec<String> = filter.iter().flat_map(|s| s.split(',')).map(norm).filter(|s| !s.is_empty()).collect();
-    let mut extra = Vec::new();
+    let canonical = |w: String| refine_row(&w).map_or(w, |(label, _, _)| label);
+    let wanted: Vec<String> = filter.iter().flat_map(|s| s.split(',')).map(norm).filter(|s| !s.is_empty()).map(canonical).collect();
+    let mut extra: Vec<BenchMethod> = Vec::new();
     for w in &wanted {
-        if !all.iter().any(|(l, m, _)| norm(l) == *w || m.name() == w) {
-            match refine_row(w) {
-                Some(row) => extra.push(row),
-                None => {
-                    let labels: Vec<&str> = all.iter().map(|(l, _, _)| l.as_str()).collect();
-                    bail!(
-                        "no benchmark method {w:?}; choose from: {} (or a method name, or a refine row at other \
-                         tolerances: \"refine c=C\", \"refine posed=P unposed=U\")",
-                        labels.join(", ")
-                    );
-                }
+        if all.iter().any(|(l, m, _)| norm(l) == *w || m.name() == w) || extra.iter().any(|(l, _, _)| l == w) {
+            continue;
+        }
+        match refine_row(w) {
+            Some(row) => extra.push(row),
+            None => {
+                let labels: Vec<&str> = all.iter().map(|(l, _, _)| l.as_str()).collect();
+                bail!(
+                    "no benchmark method {w:?}; choose from: {} (or a method name, or a refine row at other \
+                     tolerances: \"refine c=C\", \"refine posed=P unposed=U\", \"refine-running ...\")",
+                    labels.join(", ")
+                );
             }
         }
     }
@@ -75,6 +79,14 @@ pub fn select_methods(all: Vec<BenchMethod>, filter: Option<&[String]>) -> Resul
         bail!("the method filter selects no method");
     }
     Ok(out)
+}
+
+/// The tolerance of the posed joints of a refine row, from its label; `None` for other rows.
+pub fn posed_tolerance_of(label: &str) -> Option<f32> {
+    match refine_row(label)?.2 {
+        KeyTolerance::Uniform(c) => Some(c),
+        KeyTolerance::PosedUnposed { posed, .. } => Some(posed),
+    }
 }
 
 /// A refine row from its label, at any tolerances in [0, 1]: `refine[-running] c=C` or

@@ -42,7 +42,7 @@ pub use cases::{
 pub use clips::{folder_clips, real_clips, split_clips, split_windows, Clip, ClipGroup, ClipSet, CLIP_STRIDE};
 pub use evaluate::{embed_windows, EvalConfig, Generator, FID_BOOTSTRAP_REPS};
 pub use interpolate::{euler_filter, euler_filter_frames, interpolate_channels, interpolated_window, Interpolation};
-pub use methods::{defaults_label, select_methods, table_methods, BenchMethod, SOFTMASK_WIDTH_FRAMES};
+pub use methods::{defaults_label, posed_tolerance_of, select_methods, table_methods, BenchMethod, SOFTMASK_WIDTH_FRAMES};
 pub use probe::{
     denoiser_probe, denoiser_probe_with, motion_energy, probe_conditions, probe_markdown, run_probe, Denoise, ProbeOptions, ProbeReport,
     ProbeRow, PROBE_ENERGY_BAND, PROBE_MSE_MAX, PROBE_TARGET_MAX_T, PROBE_TIMESTEPS,

@@ -22,7 +22,7 @@ use super::evaluate::{
     FID_BOOTSTRAP_REPS,
 };
 use super::interpolate::Interpolation;
-use super::methods::{defaults_label, select_methods, table_methods};
+use super::methods::{defaults_label, posed_tolerance_of, select_methods, table_methods};
 use super::{load_encoder, sig3, with_ext, BenchOptions};
 use crate::detail;
 use crate::eval::encoder::MotionEncoder;
@@ -530,7 +530,6 @@ fn targets_of(v: &View) -> String {
     let spline = v.row(Interpolation::Spline.name());
     let base = v.row(&detail::method_label(&MethodParams::NoTolerance, None));
     let baselines: Vec<&BenchRow> = v.rows.iter().filter(|x| !x.method.starts_with("refine")).collect();
-    let at_085 = [detail::method_label(&MethodParams::Refine { running: false }, Some(0.85)), defaults_label()];
     type Cell<'a> = Box<dyn Fn(&BenchRow) -> String + 'a>;
     let mut lines: Vec<(String, Cell)> = vec![
         (
@@ -554,7 +553,15 @@ fn targets_of(v: &View) -> String {
         ),
         (
             format!("KE ≤ {KE_TARGET_M} m at c = 0.85 on posed joints"),
-            Box::new(move |x: &BenchRow| if at_085.contains(&x.method) { judged(sig3(x.ke), x.ke <= KE_TARGET_M) } else { "-".into() }),
+            Box::new(
+                |x: &BenchRow| {
+                    if posed_tolerance_of(&x.method) == Some(0.85) {
+                        judged(sig3(x.ke), x.ke <= KE_TARGET_M)
+                    } else {
+                        "-".into()
+                    }
+                },
+            ),
         ),
         (
             "KE L vs R within 20 %".into(),
