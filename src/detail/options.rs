@@ -10,7 +10,7 @@ use crate::detail::error::DetailError;
 use crate::detail::sidecar::Sidecar;
 use crate::detail::Shot;
 use crate::model::cleanup::{low_pass_cutoff, Cleanup};
-use crate::model::key_shaping::MAX_DETAIL_GAIN;
+use crate::model::key_shaping::{is_allowed_detail_gain, MAX_DETAIL_GAIN};
 use crate::model::method::{Method, SamplerKind};
 use crate::model::refine::{MethodParams, SamplerConfig};
 use crate::motion::features::MODEL_FPS;
@@ -85,7 +85,6 @@ impl CleanupRequest {
     /// Refuses a cut-off outside [0, the model rate's Nyquist) or a gain outside [0,
     /// [`MAX_DETAIL_GAIN`]], naming the setting.
     pub fn validate(&self) -> Result<(), DetailError> {
-        let bad = |setting: &'static str, message: String| Err(DetailError::Options { setting, message });
         for (setting, value) in [
             ("root_path_hz", self.root_path_hz),
             ("rotation_hz", self.rotation_hz),
@@ -105,7 +104,7 @@ impl CleanupRequest {
             }
         }
         if let Some(g) = self.detail_gain {
-            if !(g.is_finite() && (0.0..=MAX_DETAIL_GAIN).contains(&g)) {
+            if !is_allowed_detail_gain(g as f64) {
                 return bad("detail_gain", format!("must be in [0, {MAX_DETAIL_GAIN}] (1: as the model made it), got {g}"));
             }
         }
@@ -133,6 +132,11 @@ impl CleanupRequest {
     }
 }
 
+/// The refusal of one setting of a request.
+fn bad(setting: &'static str, message: String) -> Result<(), DetailError> {
+    Err(DetailError::Options { setting, message })
+}
+
 /// Output rate of a key export (one frame per key, below [`KEY_EXPORT_FPS`]) unless `--fps` says.
 pub const KEY_EXPORT_OUTPUT_FPS: f64 = 30.0;
 
@@ -151,7 +155,6 @@ pub struct DetailOptions {
 impl DetailRequest {
     /// Refuses values the sidecar would refuse too (non-finite, out of range), naming the setting.
     pub fn validate(&self) -> Result<(), DetailError> {
-        let bad = |setting: &'static str, message: String| Err(DetailError::Options { setting, message });
         if let Some(c) = self.tolerance {
             if !(c.is_finite() && (0.0..=1.0).contains(&c)) {
                 return bad("tolerance", format!("must be in [0, 1], got {c}"));

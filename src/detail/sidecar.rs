@@ -72,7 +72,7 @@ use std::path::{Path, PathBuf};
 use std::str::FromStr;
 use toml::Spanned;
 
-use crate::model::key_shaping::MAX_DETAIL_GAIN;
+use crate::model::key_shaping::is_allowed_detail_gain;
 
 /// The only sidecar schema version this crate reads.
 pub const SCHEMA_VERSION: u32 = 1;
@@ -797,7 +797,7 @@ impl Sidecar {
             }
             if let Some(g) = &s.detail_gain {
                 let x = *g.get_ref();
-                if !(x.is_finite() && (0.0..=MAX_DETAIL_GAIN as f64).contains(&x)) {
+                if !is_allowed_detail_gain(x) {
                     return Err(cx.err(
                         &g.span(),
                         InvalidKind::BadNumber { field: "[sampler].detail_gain".into(), value: x, requirement: "a number from 0 to 3" },

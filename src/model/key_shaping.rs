@@ -58,6 +58,12 @@ pub const DETAIL_GAIN: f32 = 1.5;
 /// still refuses a typo such as 15.
 pub const MAX_DETAIL_GAIN: f32 = 3.0;
 
+/// Whether `gain` is a detail gain a request or a sidecar may ask for: finite, in [0,
+/// [`MAX_DETAIL_GAIN`]].
+pub fn is_allowed_detail_gain(gain: f64) -> bool {
+    gain.is_finite() && (0.0..=MAX_DETAIL_GAIN as f64).contains(&gain)
+}
+
 /// Cut-off of the residual's low-pass before the gain. Only the slow residual is amplified,
 /// because the fast part is mostly the noise the low-passes take out. On 30 clips at gain 1.3,
 /// before key softening was added, the whole residual gave Jitter 149 and its 3 Hz part 140,

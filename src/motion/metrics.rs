@@ -244,8 +244,7 @@ pub fn key_error(m: &CanonicalMotion, keys: &[KeyPose]) -> (f64, f64) {
             }
         }
     }
-    let mean = |s: f64, n: usize| if n == 0 { f64::NAN } else { s / n as f64 };
-    (mean(posed_sum, posed_n), mean(all_sum, all_n))
+    (mean_or_nan(posed_sum, posed_n), mean_or_nan(all_sum, all_n))
 }
 
 /// Key rotation error, degrees: the angle between each posed joint's rotation in the key and in
@@ -262,11 +261,7 @@ pub fn key_rotation_error(m: &CanonicalMotion, keys: &[KeyPose]) -> f64 {
             n += 1;
         }
     }
-    if n == 0 {
-        f64::NAN
-    } else {
-        sum / n as f64
-    }
+    mean_or_nan(sum, n)
 }
 
 /// Key error by body side, metres: as [`key_error`] over the posed joints, split into the left
@@ -290,8 +285,16 @@ pub fn key_error_sides(m: &CanonicalMotion, keys: &[KeyPose]) -> (f64, f64) {
             }
         }
     }
-    let mean = |s: f64, n: usize| if n == 0 { f64::NAN } else { s / n as f64 };
-    (mean(sum[0], n[0]), mean(sum[1], n[1]))
+    (mean_or_nan(sum[0], n[0]), mean_or_nan(sum[1], n[1]))
+}
+
+/// `sum / n`, NaN for nothing to average (the key errors' "no key poses that").
+fn mean_or_nan(sum: f64, n: usize) -> f64 {
+    if n == 0 {
+        f64::NAN
+    } else {
+        sum / n as f64
+    }
 }
 
 // ---------------------------------------------------------------------------------------------

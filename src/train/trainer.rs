@@ -584,11 +584,11 @@ fn eval_rng(seed: u64) -> ChaCha8Rng {
 
 fn evaluate(model: &Denoiser, source: &dyn BatchSource, opts: &TrainOptions, sched: &Schedule) -> anyhow::Result<f64> {
     let mut rng = eval_rng(opts.seed);
-    let mut total = 0.0;
+    let (mut total, weights) = (0.0, LossWeights::of(opts, sched));
     for _ in 0..opts.eval_batches {
         let batch = source.sample(&mut rng, opts.batch_size, Split::Test);
         let p = prepare(&batch, source.window_len(), source.feature_dim(), sched, opts.cond_drop, &mut rng)?;
-        total += loss_of(model, &p, LossWeights::of(opts, sched))?.to_scalar::<f32>()? as f64;
+        total += loss_of(model, &p, weights)?.to_scalar::<f32>()? as f64;
     }
     Ok(total / opts.eval_batches as f64)
 }
@@ -742,13 +742,14 @@ pub fn train_with_progress(
         write_atomic(&dir.join(STATE_FILE), |tmp| Ok(std::fs::write(tmp, &json)?))
     };
 
+    let weights = LossWeights::of(opts, &sched);
     while step < end {
         let s = step + 1;
         let lr = opts.lr_at(s);
         let mut rng = step_rng(opts.seed, s);
         let batch = source.sample(&mut rng, opts.batch_size, Split::Train);
         let p = prepare(&batch, frames, dim, &sched, opts.cond_drop, &mut rng)?;
-        let (loss_v, grads) = loss_and_gradients(&model, &opt, &p, LossWeights::of(opts, &sched), threads)?;
+        let (loss_v, grads) = loss_and_gradients(&model, &opt, &p, weights, threads)?;
         if !loss_v.is_finite() {
             bail!("loss became {loss_v} at step {s}");
         }
