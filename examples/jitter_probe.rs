@@ -91,7 +91,7 @@ fn main() -> anyhow::Result<()> {
     }
     let prior = Prior::load_or_default(model.as_deref())?;
     // A group's clips: its share of a larger pick, so every group can fill `clips`.
-    let pool = real_clips(None, Path::new(".cache"), if group.is_some() { 10 * clips } else { clips }, 0)?;
+    let pool = real_clips(None, unblock::train::Split::Test, Path::new(".cache"), if group.is_some() { 10 * clips } else { clips }, 0)?;
     let windows: Vec<Vec<f32>> =
         pool.clips.iter().filter(|c| group.is_none_or(|g| c.group() == g)).take(clips).map(|c| c.window.clone()).collect();
     let cases = make_cases(&windows, 0);

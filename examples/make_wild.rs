@@ -12,7 +12,10 @@
 //! - `quirk_*`: the template's own text re-encoded as other tools write it, or broken as files get;
 //! - `pos_*`: position channels and OFFSETs as exporters disagree about them;
 //! - `world_*`, `units_*`: Z up, a root rotation that stands the body up along Z, metres, inches;
-//! - `dense_*`, `keys_*`: a dense spline-like export and a 1 fps key export.
+//! - `dense_*`, `keys_*`: a dense spline-like export and a 1 fps key export;
+//! - `structure_*`, `pose_*`, `frames_*`, `place_*` (issue 24): rigs no naming convention reads,
+//!   a three-frame pose, `Frames:` counts the lines disagree with, a root far from the origin, a
+//!   floor below 0 or drifting, and ShaderMotion's placeholder frames.
 //!
 //! Rig trees are indented (two spaces a level); `name = canonical` says which canonical joint a
 //! joint plays (unmarked joints are extras), `@x,y,z` places an extra (centimetres from the rest
@@ -111,14 +114,27 @@ fn foot_points(bvh: &Bvh, f: usize) -> Vec<Vec3> {
 /// ease between keys plus a small sway, so every frame differs). The hips are set so the lowest
 /// foot point is as high as in the rest pose.
 fn template_motion(frames: usize, fps: f64, dense: bool) -> Bvh {
+    cycled_motion(frames, fps, dense, false)
+}
+
+/// Seconds after which [`cycled_motion`] starts the keys again.
+const CYCLE_S: f64 = 2.0;
+
+/// [`template_motion`], or with `cycle` the four keys again every [`CYCLE_S`], carrying on from
+/// where the last one stood and faced (a longer take of the same motion).
+fn cycled_motion(frames: usize, fps: f64, dense: bool, cycle: bool) -> Bvh {
     let mut bvh = template_bvh(frames, fps);
     let rest_low = foot_points(&bvh, 0).iter().map(|p| p[1]).fold(f64::INFINITY, f64::min);
     let key_frame = |k: &KeyPose| (k.t * fps).round() as usize;
+    let cycle_frames = if cycle { (CYCLE_S * fps).round() as usize } else { usize::MAX };
+    let last = &KEYS[KEYS.len() - 1];
     for f in 0..frames {
-        let i = KEYS.iter().rposition(|k| key_frame(k) <= f).expect("a key at frame 0");
+        let (round, f_in) = (f / cycle_frames, f % cycle_frames);
+        let (carried_forward, carried_yaw) = (round as f64 * last.forward, round as f64 * last.yaw);
+        let i = KEYS.iter().rposition(|k| key_frame(k) <= f_in).expect("a key at frame 0");
         let (a, b, w) = match (dense, KEYS.get(i + 1)) {
             (true, Some(next)) => {
-                let x = (f - key_frame(&KEYS[i])) as f64 / (key_frame(next) - key_frame(&KEYS[i])) as f64;
+                let x = (f_in - key_frame(&KEYS[i])) as f64 / (key_frame(next) - key_frame(&KEYS[i])) as f64;
                 (&KEYS[i], next, x * x * (3.0 - 2.0 * x))
             }
             _ => (&KEYS[i], &KEYS[i], 0.0),
@@ -127,8 +143,8 @@ fn template_motion(frames: usize, fps: f64, dense: bool) -> Bvh {
         let sway = if dense { (f as f64 * 0.7).sin() } else { 0.0 };
         let row = bvh.frame_mut(f);
         row.fill(0.0);
-        row[2] = mix(a.forward, b.forward);
-        row[4] = mix(a.yaw, b.yaw) + sway; // root channels: Xpos Ypos Zpos Zrot Yrot Xrot
+        row[2] = mix(a.forward, b.forward) + carried_forward;
+        row[4] = mix(a.yaw, b.yaw) + carried_yaw + sway; // root channels: Xpos Ypos Zpos Zrot Yrot Xrot
         for (j, c) in CANONICAL.iter().enumerate().skip(1) {
             let (p, q) = (key_angles(a, c.name), key_angles(b, c.name));
             let first = 6 + (j - 1) * 3;
@@ -337,6 +353,10 @@ struct Encoding {
     positions_everywhere: bool,
     /// Added to the hips on every frame, centimetres (a platform).
     shift: Vec3,
+    /// The keys again every 2 s (a longer take), see [`cycled_motion`].
+    cycle: bool,
+    /// The whole body rises this much per second, key by key (centimetres; a drifting mocap floor).
+    drift_cm_per_s: f64,
 }
 
 impl Encoding {
@@ -354,6 +374,8 @@ impl Encoding {
             root_channel: RootChannel::Offset,
             positions_everywhere: false,
             shift: [0.0; 3],
+            cycle: false,
+            drift_cm_per_s: 0.0,
         }
     }
     fn fps(mut self, fps: f64, frames: usize) -> Self {
@@ -394,7 +416,13 @@ fn rotation_channels(order: [usize; 3]) -> Vec<Channel> {
 /// The motion on a rig, encoded as `e` says.
 fn encode(tree: &str, e: &Encoding) -> Doc {
     let joints = rig(tree);
-    let motion = motion_of(&template_motion(e.frames, e.fps, e.dense));
+    let motion = motion_of(&cycled_motion(e.frames, e.fps, e.dense, e.cycle));
+    // Start of the key each frame holds (a stepped file stays stepped under the drift).
+    let mut key_start = vec![0usize; e.frames];
+    for f in 1..e.frames {
+        let same = motion.hip[f] == motion.hip[f - 1] && motion.rot[f] == motion.rot[f - 1];
+        key_start[f] = if same { key_start[f - 1] } else { f };
+    }
     let k = e.body_scale * e.units_per_cm;
     let turn = match e.world {
         World::YUp => IDENTITY,
@@ -431,7 +459,8 @@ fn encode(tree: &str, e: &Encoding) -> Doc {
             world.push(w);
             if j == 0 {
                 // Where the root is: the hips, or a joint above them placed so the hips are.
-                let hip = add(scale(motion.hip[f], e.body_scale), e.shift);
+                let drift = [0.0, e.drift_cm_per_s * key_start[f] as f64 / e.fps, 0.0];
+                let hip = add(add(scale(motion.hip[f], e.body_scale), e.shift), drift);
                 let rest_hip = joints.iter().find(|x| x.plays == Some(0)).expect("a joint plays the hips").rest;
                 let at = if root.plays == Some(0) { hip } else { sub(hip, scale(sub(rest_hip, root.rest), e.body_scale)) };
                 let at = mat_vec(&turn, scale(at, e.units_per_cm));
@@ -1093,6 +1122,176 @@ fn dense() {
     write_doc("keys_1fps.bvh", &doc, &PLAIN);
 }
 
+// ---------------------------------------------------------------------------------------------
+// case 6: the rest of the wild (issue 24): rigs no naming convention reads, placement, frame counts
+
+/// MakeHuman's MHX / default-rig names (the MakeHuman mocap tool's target list): `Root` is the
+/// hips, the legs hang from a `Hips` joint beside the spine, `UpArm_L` / `LoLeg_L` limbs.
+const MAKEHUMAN_MHX: &str = "
+Root = hip
+  Spine1 = abdomen
+    Spine2
+      Spine3 = chest
+        Neck = neck
+          Head = head
+        Clavicle_{S} = {s}Collar
+          UpArm_{S} = {s}Shldr
+            LoArm_{S} = {s}ForeArm
+              Hand_{S} = {s}Hand
+  Hips
+    Hip_{S}
+      UpLeg_{S} = {s}Thigh
+        LoLeg_{S} = {s}Shin
+          Foot_{S} = {s}Foot
+            Toe_{S}
+";
+
+/// A Blender metarig exported with its first bone renamed `pelvis` (spine.001.. and the limbs as
+/// the metarig names them).
+const METARIG_PELVIS: &str = "
+pelvis = hip
+  spine.001 = abdomen
+    spine.002
+      spine.003 = chest
+        spine.004 = neck
+          spine.005
+            spine.006 = head
+        shoulder.{S} = {s}Collar
+          upper_arm.{S} = {s}Shldr
+            forearm.{S} = {s}ForeArm
+              hand.{S} = {s}Hand
+  thigh.{S} = {s}Thigh
+    shin.{S} = {s}Shin
+      foot.{S} = {s}Foot
+        toe.{S}
+";
+
+/// A minimal walker skeleton (BML / "bvh walker" style): no neck, no chest, no collars; the head
+/// joint sits on top of the one spine joint (it plays the neck: the canonical head stays at rest).
+const WALKER: &str = "
+Hips = hip
+  Spine = abdomen
+    Head = neck
+    {Side}Shoulder = {s}Shldr
+      {Side}Elbow = {s}ForeArm
+        {Side}Wrist = {s}Hand
+  {Side}Hip = {s}Thigh
+    {Side}Knee = {s}Shin
+      {Side}Ankle = {s}Foot
+";
+
+/// Names that say nothing about the side: left and right come from where the toes point.
+const NO_SIDES: &str = "
+body = hip
+  back = abdomen
+    ribs = chest
+      neckbone = neck
+        skull = head
+      arm_a0 = lCollar
+        arm_a1 = lShldr
+          arm_a2 = lForeArm
+            arm_a3 = lHand
+      arm_b0 = rCollar
+        arm_b1 = rShldr
+          arm_b2 = rForeArm
+            arm_b3 = rHand
+  leg_a1 = lThigh
+    leg_a2 = lShin
+      leg_a3 = lFoot
+  leg_b1 = rThigh
+    leg_b2 = rShin
+      leg_b3 = rFoot
+";
+
+/// A one-armed figure with names no convention knows: not a humanoid the model can detail.
+const ONE_ARM: &str = "
+body = hip
+  back = abdomen
+    ribs = chest
+      neckbone = neck
+        skull = head
+      arm_a0 = lCollar
+        arm_a1 = lShldr
+          arm_a2 = lForeArm
+            arm_a3 = lHand
+  leg_a1 = lThigh
+    leg_a2 = lShin
+      leg_a3 = lFoot
+  leg_b1 = rThigh
+    leg_b2 = rShin
+      leg_b3 = rFoot
+";
+
+fn rest_of_the_wild() {
+    let e = Encoding::new;
+    // Rigs no naming convention reads: read by their structure.
+    write_doc("structure_makehuman_mhx.bvh", &encode(MAKEHUMAN_MHX, &e().orders(XYZ, XYZ)), &PLAIN);
+    write_doc("structure_metarig_pelvis.bvh", &encode(METARIG_PELVIS, &e().orders(XYZ, XYZ)), &PLAIN);
+    write_doc("structure_walker.bvh", &encode(WALKER, &e().fps(30.0, 60)), &PLAIN);
+    // The UE4 mannequin with its calves named knees: root on the floor, twist bones beside the limbs.
+    write_doc("structure_unreal_knees.bvh", &encode(&UNREAL.replace("calf_{s}", "knee_{s}"), &e().orders(XYZ, XYZ)), &PLAIN);
+    write_doc("structure_no_sides.bvh", &encode(NO_SIDES, &e()), &PLAIN);
+    write_doc("structure_one_arm.bvh", &encode(ONE_ARM, &e()), &PLAIN);
+
+    // A Second Life pose: three frames a second apart (the T-pose reference, then the pose held),
+    // QAvimator's Daz names and X Z Y channels, inches.
+    let mut pose = encode(DAZ, &Encoding { units_per_cm: 1.0 / 2.54, ..e().orders(XZY, XZY) });
+    pose.rows = vec![rest_row(&pose), pose.rows[11].clone(), pose.rows[11].clone()];
+    pose.frame_time = 1.0;
+    write_doc("pose_3_frames.bvh", &pose, &PLAIN);
+
+    // Frame counts: a Second Life export whose header says 4 frames fewer than follow, and a file
+    // whose last frame line is cut short.
+    let sl = encode(SECOND_LIFE, &e().fps(30.0, 60).orders(XZY, XZY));
+    write_doc("frames_header_miscount.bvh", &sl, &Style { frames_declared: Some(sl.rows.len() - 4), ..PLAIN });
+    let full = text(&template_doc(24.0, 48), &PLAIN);
+    let last_line = full.trim_end().rfind('\n').unwrap() + 1;
+    let fifth = full[last_line..].match_indices(' ').nth(4).unwrap().0;
+    write("frames_last_line_cut.bvh", full[..last_line + fifth].as_bytes());
+
+    // Placement: a root 120 m and 80 m from the origin on a floor 30 cm up; a floor below 0; the
+    // body rising 5 cm a second, key by key, over a 6 s take (a drifting mocap floor).
+    write_doc("place_far_from_origin.bvh", &encode(DAZ, &Encoding { shift: [12000.0, 30.0, -8000.0], ..e() }), &PLAIN);
+    write_doc("place_floor_below_zero.bvh", &encode(DAZ, &Encoding { shift: [0.0, -40.0, 0.0], ..e() }), &PLAIN);
+    let drift = Encoding { cycle: true, drift_cm_per_s: 5.0, ..e().fps(24.0, 144) };
+    write_doc("place_drifting_floor.bvh", &encode(DAZ, &drift), &PLAIN);
+
+    // ShaderMotion (Unity, VRChat video capture): Unity humanoid names, metres, ROOT OFFSET 0 and
+    // the root channel the hips' translation, 60 fps; frames 2-5 are the decoder's placeholders,
+    // the root at (1460, -1460, -1460) units (here with frame 1's rotations, so the file's own
+    // pose stays readable).
+    let unity = Encoding { units_per_cm: 0.01, root_channel: RootChannel::Translation, ..e().fps(60.0, 120) };
+    let mut sm = encode(UNITY, &unity);
+    for (i, row) in sm.rows.iter_mut().enumerate().take(6).skip(2) {
+        let sign = if i % 2 == 0 { 1.0 } else { -1.0 };
+        row[..3].copy_from_slice(&[1460.0 * sign, -1460.0 * sign, -1460.0 * sign]);
+    }
+    write_doc("place_shadermotion_placeholders.bvh", &sm, &PLAIN);
+    // The same with most frames placeholders: which frames are real cannot be told.
+    let mut sm = encode(UNITY, &unity);
+    for (i, row) in sm.rows.iter_mut().enumerate() {
+        if i % 3 != 0 {
+            row[..3].copy_from_slice(&[1460.0, -1460.0, -1460.0]);
+        }
+    }
+    write_doc("place_root_mostly_placeholders.bvh", &sm, &PLAIN);
+}
+
+/// The rest pose of a doc's rig as a frame row: the first row with every rotation zero.
+fn rest_row(doc: &Doc) -> Vec<f64> {
+    let mut row = doc.rows[0].clone();
+    let mut i = 0;
+    for j in &doc.joints {
+        for c in &j.channels {
+            if c.is_rotation() {
+                row[i] = 0.0;
+            }
+            i += 1;
+        }
+    }
+    row
+}
+
 fn main() {
     std::fs::create_dir_all(OUT).expect("create tests/data/wild");
     // Every file is rewritten; stale ones (a renamed case) are removed first.
@@ -1109,4 +1308,5 @@ fn main() {
     positions();
     world_and_units();
     dense();
+    rest_of_the_wild();
 }

@@ -27,6 +27,7 @@ enum Command {
     Dataset(cli::train::DatasetArgs),
     Watch(cli::watch::WatchArgs),
     WatchBench(cli::watch::WatchBenchArgs),
+    BlenderAddon(cli::blender_addon::BlenderAddonArgs),
 }
 
 /// `unblock detail … | head` should stop quietly when the reader goes away, as other Unix
@@ -75,6 +76,7 @@ fn main() -> ExitCode {
         Command::Dataset(a) => cli::train::dataset(a),
         Command::Watch(a) => cli::watch::run(a),
         Command::WatchBench(a) => cli::watch::bench(a),
+        Command::BlenderAddon(a) => cli::blender_addon::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -17,6 +17,7 @@ use unblock::motion::kinematics::{axis_rotation, euler_to_mat, mat_to_euler, mat
 use unblock::motion::retarget::{BindPose, CanonicalMotion, RigMapping, RigOverrides};
 use unblock::motion::skeleton::{self, IMPORTANT_JOINTS, NUM_JOINTS};
 use unblock::train::dataset::{MocapDataset, Take, MODEL_FPS, WINDOW};
+use unblock::train::Split;
 
 mod common;
 use common::synthetic_motion;
@@ -29,7 +30,7 @@ fn dataset() -> MocapDataset {
         .map(|i| Take {
             id: format!("synthetic/{i:02}.bvh"),
             group: format!("synthetic/{i:02}.bvh"),
-            test: i >= TAKES - 2,
+            split: if i >= TAKES - 2 { Split::Test } else { Split::Train },
             frames: FRAMES,
             features: features::to_features(&synthetic_motion(i, FRAMES, MODEL_FPS), Some([0.0, 0.0])).0,
         })
@@ -264,7 +265,7 @@ fn real_clips_from_a_bvh_folder() {
     }
     std::fs::write(dir.path().join("broken.bvh"), "not a bvh").unwrap();
     let cache = dir.path().join("cache");
-    let set = real_clips(Some(dir.path()), &cache, 4, 5).unwrap();
+    let set = real_clips(Some(dir.path()), Split::Test, &cache, 4, 5).unwrap();
     assert!(set.warnings.iter().any(|w| w.starts_with("skipping") && w.contains("broken.bvh")), "{:?}", set.warnings);
     assert!(set.clips.iter().all(|c| c.source == "a.bvh" || c.source == "sub/b.bvh"), "sources relative to the folder");
     let clips = set.windows();
@@ -274,9 +275,9 @@ fn real_clips_from_a_bvh_folder() {
         assert_eq!((c[0], c[2]), (0.0, 0.0), "root relative to the first frame");
         assert!(c.iter().all(|v| v.is_finite()));
     }
-    assert_eq!(real_clips(Some(dir.path()), &cache, 4, 5).unwrap().windows(), clips);
-    assert_ne!(real_clips(Some(dir.path()), &cache, 4, 6).unwrap().windows(), clips);
-    let all = real_clips(Some(dir.path()), &cache, 100, 5).unwrap();
+    assert_eq!(real_clips(Some(dir.path()), Split::Test, &cache, 4, 5).unwrap().windows(), clips);
+    assert_ne!(real_clips(Some(dir.path()), Split::Test, &cache, 4, 6).unwrap().windows(), clips);
+    let all = real_clips(Some(dir.path()), Split::Test, &cache, 100, 5).unwrap();
     assert_eq!(all.clips.len(), 6);
     assert!(all.warnings.iter().any(|w| w == "only 6 clips available (asked for 100)"), "{:?}", all.warnings);
 }
@@ -290,10 +291,10 @@ fn finite(v: &serde_json::Value, key: &str) -> f64 {
 #[test]
 fn run_bench_writes_the_table() {
     let fx = fixture();
-    let clips = split_clips(&fx.ds, true, 3, 1);
-    let train = split_clips(&fx.ds, false, 3, 2);
+    let clips = split_clips(&fx.ds, Split::Test, 3, 1);
+    let train = split_clips(&fx.ds, Split::Train, 3, 2);
     assert_eq!(clips.len(), 3);
-    assert_eq!(clips.iter().map(|c| c.window.clone()).collect::<Vec<_>>(), split_windows(&fx.ds, true, 3, 1));
+    assert_eq!(clips.iter().map(|c| c.window.clone()).collect::<Vec<_>>(), split_windows(&fx.ds, Split::Test, 3, 1));
     let dir = tempfile::tempdir().unwrap();
     let stem = dir.path().join("out/table1");
     let mut opts = options(&stem, 2);
@@ -461,7 +462,7 @@ fn ratios_judge_against_the_paper_targets() {
 #[test]
 fn ablations_write_table_json_and_plot() {
     let fx = fixture();
-    let clips = split_windows(&fx.ds, true, 2, 4);
+    let clips = split_windows(&fx.ds, Split::Test, 2, 4);
     let dir = tempfile::tempdir().unwrap();
     let stem = dir.path().join("ablation");
     let report = run_ablations_with(&options(&stem, 2), &fx.prior, &fx.encoder, &clips).unwrap();
@@ -526,8 +527,8 @@ fn clips_are_grouped_by_their_source() {
 #[test]
 fn group_tables_split_the_clips_by_source() {
     let fx = fixture();
-    let mut clips = split_clips(&fx.ds, true, 3, 1);
-    let train = split_clips(&fx.ds, false, 3, 2);
+    let mut clips = split_clips(&fx.ds, Split::Test, 3, 1);
+    let train = split_clips(&fx.ds, Split::Train, 3, 2);
     clips[0].source = "cmu-daz-acrnn/salsa/05.bvh".into();
     clips[1].source = "cmu-mb/16/16_27.bvh".into();
     let dir = tempfile::tempdir().unwrap();
@@ -642,7 +643,7 @@ fn euler_filter_avoids_a_350_degree_jump() {
 #[test]
 fn denoiser_probe_on_a_tiny_model() {
     let fx = fixture();
-    let windows = split_windows(&fx.ds, true, 5, 3);
+    let windows = split_windows(&fx.ds, Split::Test, 5, 3);
     let opts = ProbeOptions { windows: 5, timesteps: vec![0, 5, 50, 99], batch: 2 };
     let heard = std::sync::Arc::new(std::sync::Mutex::new(Vec::new()));
     let h = heard.clone();
@@ -673,7 +674,7 @@ fn denoiser_probe_on_a_tiny_model() {
 #[test]
 fn denoiser_probe_of_a_perfect_denoiser() {
     let fx = fixture();
-    let windows = split_windows(&fx.ds, true, 4, 5);
+    let windows = split_windows(&fx.ds, Split::Test, 4, 5);
     let opts = ProbeOptions { windows: 4, timesteps: vec![0, 5, 50, 99], batch: 3 };
     // Given the window itself as condition, "R" returns it: energy ratio 1 and no error at every t.
     // "U" returns x_t: the window at t = 0, mostly noise (far more motion) at t = 99.
@@ -711,8 +712,8 @@ fn smoke_on_the_project_data() {
     let mut o = EncoderTrainOptions::new(30, 1);
     o.config = EncoderConfig::tiny(FEATURE_DIM, WINDOW);
     let (encoder, _) = fit_encoder(&ds, &o).unwrap();
-    let clips = split_clips(&ds, true, 6, 0);
-    let train = split_clips(&ds, false, 6, 1);
+    let clips = split_clips(&ds, Split::Test, 6, 0);
+    let train = split_clips(&ds, Split::Train, 6, 1);
     let dir = tempfile::tempdir().unwrap();
     let progress = BenchProgress::new(|done, total| eprint!("\r{done}/{total}"));
     let opts = BenchOptions { clips: 6, progress, out_stem: dir.path().join("smoke"), ..BenchOptions::default() };
@@ -726,4 +727,59 @@ fn smoke_on_the_project_data() {
     let opts = BenchOptions { out_stem: out.join("ablation"), ..opts };
     let windows: Vec<Vec<f32>> = clips[..3].iter().map(|c| c.window.clone()).collect();
     run_ablations_with(&opts, &prior, &encoder, &windows).unwrap();
+}
+
+#[test]
+fn the_defaults_row_is_compared_with_no_tolerance_and_the_spline_per_group() {
+    let fx = fixture();
+    let mut clips = split_clips(&fx.ds, Split::Test, 4, 1);
+    let train = split_clips(&fx.ds, Split::Train, 4, 2);
+    clips[0].source = "cmu-daz-acrnn/salsa/05.bvh".into();
+    clips[1].source = "cmu-daz-acrnn/martial/07.bvh".into();
+    let dir = tempfile::tempdir().unwrap();
+    let mut opts = options(&dir.path().join("compare"), 2);
+    opts.methods = Some(vec![defaults_label(), "no-tolerance".into()]);
+    let r = run_bench_with(&opts, &fx.prior, &fx.encoder, &clips, &train).unwrap();
+    // Every clip and each group (dance/martial 2, other 2), by both distances, against both rows.
+    assert_eq!(r.comparisons.len(), 3 * 2 * COMPARED_WITH.len(), "{:#?}", r.comparisons);
+    for c in &r.comparisons {
+        assert_eq!(c.ours, defaults_label());
+        assert!((c.diff - (c.ours_value - c.other_value)).abs() < 1e-9, "{c:?}");
+        assert!(c.lo <= c.hi && c.lo.is_finite(), "{c:?}");
+        assert_eq!(c.wins(), c.hi < 0.0);
+    }
+    // The comparison's distances are the table's own.
+    let ps_fd = |label: &str| r.rows.iter().chain(&r.interpolated).find(|x| x.method == label).unwrap().pose_speed_fd;
+    for c in r.comparisons.iter().filter(|c| c.group.is_none() && c.distance == Distance::PoseSpeed) {
+        assert!((c.ours_value - ps_fd(&c.ours)).abs() < 1e-6 * c.ours_value.max(1.0), "{c:?}");
+        assert!((c.other_value - ps_fd(&c.other)).abs() < 1e-6 * c.other_value.max(1.0), "{c:?}");
+    }
+    // Each row's pose-speed FD has an interval.
+    for row in r.rows.iter().chain(&r.interpolated) {
+        assert!(row.pose_speed_fd_lo <= row.pose_speed_fd_hi && row.pose_speed_fd_hi.is_finite(), "{row:?}");
+    }
+    assert!(r.markdown.contains("against no-tolerance and the spline (paired bootstrap"), "{}", r.markdown);
+    assert!(r.markdown.contains("| dance/martial (2) | PS-FD | spline |"), "{}", r.markdown);
+}
+
+/// `unblock bench` itself on the project's validation split with the shipped model: a short
+/// smoke of the command (the benchmark's figures come from full runs, see bench/).
+#[test]
+fn cli_bench_smoke_on_the_validation_split() {
+    let Some(mocap) = common::mocap_dir() else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let stem = dir.path().join("smoke");
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_unblock"))
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .env("UNBLOCK_MOCAP", &mocap)
+        .args(["bench", "--split", "validation", "--clips", "3", "--methods", &defaults_label(), "--out"])
+        .arg(&stem)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let md = std::fs::read_to_string(stem.with_extension("md")).unwrap();
+    assert!(md.contains("validation split") && md.contains("| spline (keys, no model) |"), "{md}");
+    let report: BenchReport = serde_json::from_str(&std::fs::read_to_string(stem.with_extension("json")).unwrap()).unwrap();
+    assert_eq!((report.clips, report.data.as_str()), (3, "validation split"));
+    assert!(!report.comparisons.is_empty());
 }

@@ -287,12 +287,12 @@ fn the_small_fixture_is_valid() {
 
 #[test]
 fn truncated_mid_motion_names_the_line() {
-    // Cut inside the last frame line: that line has too few values.
-    let cut = &SMALL[..SMALL.rfind("2 0 0 7").unwrap()];
-    expect_error(cut, "cut_in_line.bvh", 21, &["frame 2"]);
-    // Cut at the end of a frame line: frames missing, reported at the last line present.
-    let cut = &SMALL[..SMALL.rfind("1 90 0 2").unwrap()];
-    expect_error(cut, "cut_at_line.bvh", 20, &["Frames: 3", "truncated"]);
+    // Cut inside a frame line with most frames missing: the cut line is named.
+    let text = frames_text(20, 10);
+    let cut = &text[..text.trim_end().rfind(' ').unwrap()];
+    expect_error(cut, "cut_in_line.bvh", 28, &["frame 9", "values"]);
+    // Cut at the end of a frame line, most frames missing: reported at the last line present.
+    expect_error(&frames_text(20, 17), "cut_at_line.bvh", 35, &["Frames: 20", "17 frame lines", "truncated"]);
     // Cut right after the Frame Time line.
     let cut = &SMALL[..SMALL.find("0 90 0 0").unwrap()];
     expect_error(cut, "cut_after_header.bvh", 18, &["Frames: 3"]);
@@ -367,11 +367,53 @@ fn empty_motion_is_an_error() {
 }
 
 #[test]
-fn wrong_frames_count_is_an_error() {
-    expect_error(&replace_line(SMALL, 17, "Frames: 4"), "too_few.bvh", 21, &["Frames: 4", "3 frame lines", "truncated"]);
-    // One frame line too many is a warning (`one_extra_frame_line_is_a_warning`); two is an error.
-    expect_error(&replace_line(SMALL, 17, "Frames: 1"), "too_many.bvh", 21, &["Frames: 1", "3 frame lines"]);
+fn a_frames_count_that_is_not_a_number_is_an_error() {
     expect_error(&replace_line(SMALL, 17, "Frames: many"), "frames_word.bvh", 17, &["Frames"]);
+}
+
+/// SMALL's hierarchy with `Frames: declared` and `lines` copies of its first frame line.
+fn frames_text(declared: usize, lines: usize) -> String {
+    let all: Vec<&str> = SMALL.lines().collect();
+    let mut out: Vec<String> = all[..18].iter().map(|l| l.to_string()).collect();
+    out[16] = format!("Frames: {declared}");
+    out.extend(std::iter::repeat(all[18].to_string()).take(lines));
+    out.join("\n") + "\n"
+}
+
+#[test]
+fn a_frames_count_the_lines_disagree_with_is_read_as_the_lines() {
+    // As Blender's and three.js's readers do: more lines than declared, or up to a tenth fewer.
+    for (declared, lines) in [(2, 3), (1, 3), (290, 314), (20, 18), (10, 9)] {
+        let (b, warnings) = parse_warn(&frames_text(declared, lines), "miscount.bvh");
+        assert_eq!(b.num_frames(), lines, "Frames: {declared}, {lines} lines");
+        assert_eq!(warnings, vec![format!("line {}: 'Frames: {declared}' but {lines} frame lines follow; reading {lines}", 18 + lines)]);
+    }
+    // More fewer (a file cut off): refused, at the last line.
+    expect_error(&frames_text(20, 17), "cut.bvh", 35, &["'Frames: 20' but 17 frame lines follow", "truncated"]);
+    expect_error(&replace_line(SMALL, 17, "Frames: 4"), "too_few.bvh", 21, &["Frames: 4", "3 frame lines", "truncated"]);
+    expect_error(&frames_text(9, 8), "short_pose.bvh", 26, &["Frames: 9", "8 frame lines", "truncated"]);
+}
+
+#[test]
+fn a_last_frame_line_cut_short_is_dropped_with_a_warning() {
+    let text = frames_text(20, 20);
+    let cut = &text[..text.trim_end().rfind(' ').unwrap()];
+    let (b, warnings) = parse_warn(cut, "cut_last.bvh");
+    assert_eq!(b.num_frames(), 19);
+    assert_eq!(b, parse_str(&frames_text(19, 19), "whole.bvh").unwrap(), "the 19 whole frames as written");
+    let channels = b.num_channels;
+    assert_eq!(
+        warnings,
+        vec![
+            format!("line 38: the last frame line is cut short ({} of {channels} values; file truncated?); dropped it", channels - 1),
+            "line 37: 'Frames: 20' but 19 frame lines follow; reading 19".to_string(),
+        ]
+    );
+    // A short line with whole lines after it is an error on its line.
+    let mut lines: Vec<String> = text.lines().map(str::to_string).collect();
+    let short = lines[25].rsplit_once(' ').unwrap().0.to_string();
+    lines[25] = short;
+    expect_error(&(lines.join("\n") + "\n"), "short_inside.bvh", 26, &["frame 7", "values"]);
 }
 
 #[test]
@@ -993,8 +1035,8 @@ fn braces_on_the_keyword_line_parse() {
 #[test]
 fn one_extra_frame_line_is_a_warning() {
     let (b, warnings) = parse_warn(&replace_line(SMALL, 17, "Frames: 2"), "one_extra.bvh");
-    assert_eq!(b.num_frames(), 2, "the count wins");
-    assert_eq!(warnings, vec!["line 21: one more frame line than 'Frames: 2' says; using 2".to_string()]);
+    assert_eq!(b.num_frames(), 3, "the lines win");
+    assert_eq!(warnings, vec!["line 21: 'Frames: 2' but 3 frame lines follow; reading 3".to_string()]);
     // parse drops the warning and reads the same.
     assert_eq!(parse_str(&replace_line(SMALL, 17, "Frames: 2"), "one_extra.bvh").unwrap(), b);
 }
@@ -1010,8 +1052,8 @@ fn trailing_text_after_the_last_frame_is_ignored() {
     let (_, warnings) = parse_warn(&format!("{SMALL}\n\n \t\n"), "blank_tail.bvh");
     assert!(warnings.is_empty(), "{warnings:?}");
     // Before the declared frames are read, text is an error on its line.
-    let early = replace_line(SMALL, 21, "KEYS 0 2");
-    expect_error(&early, "early_junk.bvh", 21, &["frame 2", "'KEYS'", "not a number"]);
+    let early = replace_line(SMALL, 20, "KEYS 0 2");
+    expect_error(&early, "early_junk.bvh", 20, &["frame 1", "'KEYS'", "not a number"]);
 }
 
 #[test]

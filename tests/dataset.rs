@@ -93,41 +93,50 @@ fn take_of_on_the_real_salsa_files() {
 fn split_never_shares_a_take() {
     let Some(ds) = dataset() else { return };
     let m = Manifest::builtin();
-    assert!(!ds.train_windows.is_empty() && !ds.test_windows.is_empty());
-    let train: BTreeSet<&str> = ds.train_windows.iter().map(|&(t, _, _)| ds.takes[t].group.as_str()).collect();
-    let test: BTreeSet<&str> = ds.test_windows.iter().map(|&(t, _, _)| ds.takes[t].group.as_str()).collect();
-    let both: Vec<&&str> = train.intersection(&test).collect();
-    assert!(both.is_empty(), "take groups on both sides of the split: {both:?}");
-    assert!(ds.train_windows.iter().all(|&(t, _, _)| !ds.takes[t].test));
-    assert!(ds.test_windows.iter().all(|&(t, _, _)| ds.takes[t].test));
-    // Every take's group is the manifest's, and one group has one side.
-    let mut side: BTreeMap<&str, bool> = BTreeMap::new();
+    for split in Split::ALL {
+        assert!(!ds.windows(split).is_empty(), "no {split} windows");
+        assert!(ds.windows(split).iter().all(|&(t, _, _)| ds.takes[t].split == split), "{split} windows of another split's takes");
+    }
+    // Every take's group is the manifest's, and one group has one split.
+    let mut side: BTreeMap<&str, Split> = BTreeMap::new();
     for t in &ds.takes {
         assert_eq!(t.group, m.take_of(&t.id), "{}", t.id);
-        if let Some(prev) = side.insert(t.group.as_str(), t.test) {
-            assert_eq!(prev, t.test, "group {} split across sides", t.group);
+        assert_eq!(t.split, m.split_of(&t.id), "{}", t.id);
+        if let Some(prev) = side.insert(t.group.as_str(), t.split) {
+            assert_eq!(prev, t.split, "group {} split across sides", t.group);
         }
     }
-    // Each listed test take is held out, and so are its partners.
-    for id in &m.test {
-        let (_, t) = take(ds, id);
-        assert!(t.test, "{id} is listed as test");
+    // Each listed pattern holds at least one take of its split (a misspelt path would hold none).
+    for (list, split) in [(&m.test, Split::Test), (&m.validation, Split::Validation)] {
+        for pattern in list {
+            assert!(ds.takes.iter().any(|t| t.split == split && dataset::glob_match(pattern, &t.id)), "{pattern} matches no {split} take");
+        }
     }
+    // Held out by performer and session: a Bandai style and a CMU subject sit on one side only.
+    let sides_of = |pred: &dyn Fn(&str) -> bool| ds.takes.iter().filter(|t| pred(&t.id)).map(|t| t.split).collect::<BTreeSet<_>>();
+    for style in ["_feminine_", "_elderly_", "_normal_"] {
+        assert_eq!(sides_of(&|id: &str| id.starts_with("bandai-namco/dataset-2/") && id.contains(style)).len(), 1, "style {style}");
+    }
+    assert_eq!(sides_of(&|id: &str| id.starts_with("cmu-iclone/006_")), BTreeSet::from([Split::Test]));
+    assert_eq!(sides_of(&|id: &str| id.starts_with("cmu-iclone/002_")), BTreeSet::from([Split::Validation]));
     for (a, b) in [("05", "20"), ("12", "27")] {
         let (_, ta) = take(ds, &format!("cmu-daz-acrnn/salsa/{a}.bvh"));
         let (_, tb) = take(ds, &format!("cmu-daz-acrnn/salsa/{b}.bvh"));
-        assert!(ta.test && tb.test, "salsa {a}/{b}");
+        assert!(ta.split == Split::Test && tb.split == Split::Test, "salsa {a}/{b}");
         assert_eq!(ta.group, tb.group);
     }
     // Salsa partners in training share a group (and so a side) too.
     let (_, t01) = take(ds, "cmu-daz-acrnn/salsa/01.bvh");
     let (_, t16) = take(ds, "cmu-daz-acrnn/salsa/16.bvh");
     assert_eq!(t01.group, t16.group);
-    assert!(!t01.test && !t16.test);
+    assert!(t01.split == Split::Train && t16.split == Split::Train);
+    // At least a quarter of the test windows are dance / martial arts (issue 26).
+    let dance = ds.test_windows.iter().filter(|w| ds.takes[w.0].id.starts_with("cmu-daz-acrnn/")).count();
+    assert!(4 * dance >= ds.test_windows.len(), "{dance} of {} test windows are dance/martial", ds.test_windows.len());
     // The excluded file is not loaded.
     assert!(ds.takes.iter().all(|t| t.id != "cmu-daz-acrnn/standard.bvh"));
     let summary = ds.summary();
-    assert!(summary.contains("train:") && summary.contains("test :"), "{summary}");
+    assert!(summary.contains("train     :") && summary.contains("validation:") && summary.contains("test      :"), "{summary}");
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -252,7 +261,7 @@ fn short_takes_are_kept_padded_and_masked() {
     let short: Vec<(usize, &Take)> = ds.takes.iter().enumerate().filter(|(_, t)| t.frames < WINDOW).collect();
     assert!(short.len() >= 8, "the cmu-mb clips (1.2-2.5 s) should all be shorter than a window: {}", short.len());
     for &(i, t) in &short {
-        let windows = if t.test { &ds.test_windows } else { &ds.train_windows };
+        let windows = ds.windows(t.split);
         let mine: Vec<_> = windows.iter().filter(|w| w.0 == i).collect();
         assert_eq!(mine, vec![&(i, 0, t.frames)], "{}", t.id);
         for (mirror, yaw) in [(false, 0.0), (true, 1.3), (false, 4.0)] {
@@ -270,7 +279,7 @@ fn short_takes_are_kept_padded_and_masked() {
     }
     // Long takes: full windows only, the last one ending at the take's end.
     for (i, t) in ds.takes.iter().enumerate().filter(|(_, t)| t.frames > WINDOW) {
-        let windows = if t.test { &ds.test_windows } else { &ds.train_windows };
+        let windows = ds.windows(t.split);
         let mine: Vec<_> = windows.iter().filter(|w| w.0 == i).collect();
         assert!(mine.iter().all(|w| w.2 == WINDOW && w.1 + WINDOW <= t.frames), "{}", t.id);
         assert_eq!(mine.first().unwrap().1, 0, "{}", t.id);
@@ -281,7 +290,8 @@ fn short_takes_are_kept_padded_and_masked() {
 fn synthetic_take(id: &str, frames: usize, test: bool, seed: u64) -> Take {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let features = (0..frames * FEATURE_DIM).map(|_| rng.gen_range(-1.0f32..1.0)).collect();
-    Take { id: id.into(), group: id.into(), test, frames, features }
+    let split = if test { Split::Test } else { Split::Train };
+    Take { id: id.into(), group: id.into(), split, frames, features }
 }
 
 #[test]
@@ -588,7 +598,7 @@ fn second_load_reads_the_cache() {
 
     assert_eq!(first.takes.len(), second.takes.len());
     for (a, b) in first.takes.iter().zip(&second.takes) {
-        assert_eq!((&a.id, &a.group, a.test, a.frames), (&b.id, &b.group, b.test, b.frames));
+        assert_eq!((&a.id, &a.group, a.split, a.frames), (&b.id, &b.group, b.split, b.frames));
         assert!(a.features == b.features, "{}: features differ after the cache", a.id);
     }
     assert_eq!(first.train_windows, second.train_windows);

@@ -391,8 +391,11 @@ fn other_frame_rates_keep_frames_and_keys() {
         check_detailed(&path, &shot, &done, &keys, &format!("{fps} fps"));
         let seconds = (frames - 1) as f64 / fps;
         assert_eq!(done.model_rate.len(), (seconds * 20.0 + 1e-6).floor() as usize + 1, "{fps} fps");
-        // And inbetween keeps the keys that land on the model grid.
-        let done = detail::detail(&prior, &shot, &opts(MethodParams::Inbetween, 0), &mut Silent).unwrap();
+        // And inbetween keeps the keys that land on the model grid. Without the ground fix: it
+        // bends a posed knee where a fresh model's unposed foot dips below the floor.
+        let mut exact = opts(MethodParams::Inbetween, 0);
+        exact.sampler.ground_fix = false;
+        let done = detail::detail(&prior, &shot, &exact, &mut Silent).unwrap();
         let out = shot.mapping.to_canonical(&done.bvh);
         for key in &shot.blocking.keys {
             let t = key.frame as f64 * 20.0 / fps;
@@ -657,8 +660,12 @@ fn cli_detail_rejects_bad_input_and_writes_nothing() {
     // A truncated BVH.
     {
         let dir = tempfile::tempdir().unwrap();
+        // Cut mid-line with 5 of its 30 frames gone: more than a tenth missing is a cut file.
+        // (Only a last line cut short is dropped with a warning, see tests/bvh.rs.)
         let text = stepped_blocking(30, &[0, 10, 20]).to_text();
-        std::fs::write(dir.path().join("cut.bvh"), &text[..text.len() - 200]).unwrap();
+        let lines: Vec<&str> = text.lines().collect();
+        let kept = lines[..lines.len() - 5].join("\n");
+        std::fs::write(dir.path().join("cut.bvh"), &kept[..kept.len() - 40]).unwrap();
         assert_detail_fails(dir.path(), m, &["cut.bvh"], &[], &["cut.bvh"]);
         std::fs::copy(manifest_dir().join("tests/data/truncated.bvh"), dir.path().join("truncated.bvh")).unwrap();
         assert_detail_fails(dir.path(), m, &["truncated.bvh"], &[], &["truncated.bvh"]);
@@ -933,7 +940,7 @@ fn a_model_with_posed_channels_details_with_every_method_and_a_long_shot() {
     let dir = tempfile::tempdir().unwrap();
     let (mut m, _) = Denoiser::fresh(&ModelConfig { posed_dim: NUM_JOINTS, ..ModelConfig::tiny(FEATURE_DIM, 60) }, 0).unwrap();
     m.meta.norm_mean = vec![0.0; FEATURE_DIM];
-    m.meta.norm_std = vec![1.0; FEATURE_DIM];
+    m.meta.norm_std = vec![common::TINY_MODEL_STD; FEATURE_DIM];
     m.save(dir.path()).unwrap();
     let prior = prior(dir.path());
     let fast = SamplerConfig { steps: 4, refine_every: 2, ..SamplerConfig::fast() };

@@ -11,6 +11,7 @@ use unblock::motion::kinematics::{axis_rotation, mat_mul};
 use unblock::motion::metrics::frechet_distance;
 use unblock::motion::retarget::CanonicalMotion;
 use unblock::train::dataset::{MocapDataset, Take, MODEL_FPS, WINDOW};
+use unblock::train::Split;
 
 mod common;
 
@@ -28,7 +29,7 @@ fn dataset() -> MocapDataset {
             Take {
                 id: format!("synthetic/{i:02}.bvh"),
                 group: format!("synthetic/{i:02}.bvh"),
-                test: i == TAKES - 1,
+                split: if i == TAKES - 1 { Split::Test } else { Split::Train },
                 frames: FRAMES,
                 features: to_features(&m, Some([0.0, 0.0])).0,
             }
@@ -74,7 +75,7 @@ fn train_save_load_gives_identical_embeddings() {
     assert_eq!(s.steps, 5);
     let (enc, _) = fit_encoder(&ds, &options(5)).unwrap(); // deterministic: the same weights
     let loaded = MotionEncoder::load(dir.path()).unwrap();
-    let windows = dataset_windows(&ds, true);
+    let windows = dataset_windows(&ds, Split::Test);
     assert!(!windows.is_empty());
     let a = enc.embed(&windows).unwrap();
     let b = loaded.embed(&windows).unwrap();
@@ -150,7 +151,7 @@ fn embedding_separates_jitter_and_foot_sliding_from_smooth_motion() {
     assert!(f_jitter > 3.0 * f_similar, "jitter {f_jitter} vs similar {f_similar}");
     assert!(f_slide > 3.0 * f_similar, "sliding {f_slide} vs similar {f_similar}");
     // Dataset windows of the held-out take agree with motion_windows of the same motion.
-    let from_ds = dataset_windows(ds, true);
+    let from_ds = dataset_windows(ds, Split::Test);
     let from_motion = motion_windows(&m, &norm, 30);
     assert_eq!(from_ds.len(), from_motion.len());
     for (a, b) in from_ds.iter().zip(&from_motion) {
@@ -182,8 +183,8 @@ fn real_data_smoke() {
             MotionEncoder::load(dir.path()).unwrap()
         }
     };
-    let test = dataset_windows(&ds, true);
-    let train: Vec<Vec<f32>> = dataset_windows(&ds, false).into_iter().step_by(7).take(test.len()).collect();
+    let test = dataset_windows(&ds, Split::Test);
+    let train: Vec<Vec<f32>> = dataset_windows(&ds, Split::Train).into_iter().step_by(7).take(test.len()).collect();
     let n = &ds.normalizer;
     let edit = |f: &dyn Fn(&mut [f32], &mut ChaCha8Rng)| -> Vec<Vec<f32>> {
         let mut rng = ChaCha8Rng::seed_from_u64(1);

@@ -690,12 +690,16 @@ fn missing_essential_joint_is_named_in_the_error() {
     let i = rig.find("mixamorig:LeftForeArm");
     rig.joints[i].0 = "L_elbow_custom".into();
     let bvh = parse(&rig.bvh_text(Up::Z, 1.0, true, 3, 0.0333333), "custom.bvh");
-    assert!(RigMapping::new(&bvh, &BindPose::Auto, &RigOverrides::default(), Path::new("custom.bvh")).is_err());
+    // Without the map, the skeleton's structure reads it (the arm's middle joint is the elbow).
+    let by_structure = RigMapping::new(&bvh, &BindPose::Auto, &RigOverrides::default(), Path::new("custom.bvh")).unwrap();
+    assert_eq!(by_structure.map.convention, unblock::motion::skeleton::STRUCTURE_CONVENTION);
+    assert_eq!(by_structure.map.source[ci("lForeArm")], bvh.joint_index("L_elbow_custom"));
     let mut map = std::collections::BTreeMap::new();
     map.insert("L_elbow_custom".to_string(), "lForeArm".to_string());
     let ov = RigOverrides { map, ..Default::default() };
     let mapping = RigMapping::new(&bvh, &BindPose::Auto, &ov, Path::new("custom.bvh")).unwrap();
     assert_eq!(mapping.map.source[ci("lForeArm")], bvh.joint_index("L_elbow_custom"));
+    assert_ne!(mapping.map.convention, unblock::motion::skeleton::STRUCTURE_CONVENTION, "the names read it, with the map");
 }
 
 #[test]

@@ -856,10 +856,15 @@ Hips
 
 #[test]
 fn refusal_lists_matches_missing_and_unmatched_joints() {
-    // An Unreal rig whose calf is called knee.
+    // An Unreal rig whose calf is called knee. This fixture has no geometry (every OFFSET 0 10 0),
+    // so the structural reading (tests/wild.rs `structure_*` reads real proportions) is kept out
+    // by setting one thigh off: the legs no longer mirror each other.
     let tree = UNREAL5.replace("calf_{s}\n", "knee_{s}\n");
-    let bvh = tree_bvh(&tree);
+    let mut bvh = tree_bvh(&tree);
+    let thigh_r = bvh.joint_index("thigh_r").unwrap();
+    bvh.joints[thigh_r].offset[1] += 6.0;
     let err = skeleton::map_bvh(&bvh, &no_map(), "shots/ue.bvh").unwrap_err();
+    assert!(err.structure.as_deref().is_some_and(|w| w.contains("only one mirrored pair")), "{:?}", err.structure);
     assert_eq!(err.convention, "unreal");
     assert_eq!(err.missing, vec!["rShin".to_string(), "lShin".to_string()]);
     assert!(err.matched.contains(&("hip".to_string(), "pelvis".to_string())));

@@ -145,9 +145,19 @@ fn refused(line: usize, words: &'static [&'static str]) -> Outcome {
     Outcome::Refused { line, words }
 }
 
+/// A file that must be refused with a message naming the file (no line: the problem is the whole
+/// skeleton or the whole take), mentioning each of `words`.
+fn refused_file(words: &'static [&'static str]) -> Outcome {
+    Outcome::Refused { line: 0, words }
+}
+
 enum Outcome {
     Detailed(Detailed),
-    Refused { line: usize, words: &'static [&'static str] },
+    /// `line` 0: the message names the file without a line.
+    Refused {
+        line: usize,
+        words: &'static [&'static str],
+    },
 }
 
 impl From<Detailed> for Outcome {
@@ -333,7 +343,7 @@ fn check_refused(file: &str, line: usize, words: &[&str]) {
     let said = text(&o);
     assert!(!o.status.success(), "{file}: detailed, expected a refusal:\n{said}");
     assert!(!said.contains("panicked"), "{file}: {said}");
-    let tag = format!("{}:{line}:", path.display());
+    let tag = if line == 0 { format!("{}: ", path.display()) } else { format!("{}:{line}:", path.display()) };
     assert!(said.contains(&tag), "{file}: the message should name '{tag}':\n{said}");
     for w in words {
         assert!(said.to_lowercase().contains(&w.to_lowercase()), "{file}: the message should mention '{w}':\n{said}");
@@ -468,6 +478,55 @@ cases! {
     dense_spline: "dense_spline.bvh" =>
         detailed("mixamorig:Hips", "mixamorig:Head").keys_from("auto").other_motion();
     keys_1fps: "keys_1fps.bvh" => daz().keys_from("every frame").key_count(5);
+
+    // 6. the rest of the wild (issue 24): rigs no convention reads, read by their structure
+    structure_makehuman_mhx: "structure_makehuman_mhx.bvh" => detailed("Root", "Head")
+        .mapped(&[
+            ("hip", "Root"), ("abdomen", "Spine1"), ("chest", "Spine3"), ("neck", "Neck"),
+            ("head", "Head"), ("lCollar", "Clavicle_L"), ("lShldr", "UpArm_L"),
+            ("lForeArm", "LoArm_L"), ("lHand", "Hand_L"), ("lThigh", "UpLeg_L"),
+            ("lShin", "LoLeg_L"), ("rFoot", "Foot_R")
+        ])
+        .warning("mapped by its structure (hip=Root, abdomen=Spine1");
+    structure_metarig_pelvis: "structure_metarig_pelvis.bvh" => detailed("pelvis", "spine.006")
+        .mapped(&[
+            ("hip", "pelvis"), ("abdomen", "spine.001"), ("chest", "spine.003"),
+            ("lThigh", "thigh.L"), ("rShldr", "upper_arm.R")
+        ]);
+    structure_walker: "structure_walker.bvh" => detailed("Hips", "Head")
+        .mapped(&[
+            ("hip", "Hips"), ("abdomen", "Spine"), ("neck", "Head"), ("lShldr", "LeftShoulder"),
+            ("lForeArm", "LeftElbow"), ("rHand", "RightWrist"), ("lThigh", "LeftHip"),
+            ("rShin", "RightKnee"), ("lFoot", "LeftAnkle")
+        ]);
+    structure_unreal_knees: "structure_unreal_knees.bvh" => detailed("pelvis", "head")
+        .mapped(&[
+            ("hip", "pelvis"), ("abdomen", "spine_01"), ("chest", "spine_03"), ("neck", "neck_01"),
+            ("lCollar", "clavicle_l"), ("lShldr", "upperarm_l"), ("lHand", "hand_l"),
+            ("lThigh", "thigh_l"), ("lShin", "knee_l"), ("rFoot", "foot_r")
+        ]);
+    structure_no_sides: "structure_no_sides.bvh" => detailed("body", "skull")
+        .mapped(&[
+            ("chest", "ribs"), ("head", "skull"), ("lCollar", "arm_a0"), ("lShldr", "arm_a1"),
+            ("rShldr", "arm_b1"), ("lThigh", "leg_a1"), ("rFoot", "leg_b3")
+        ]);
+    structure_one_arm: "structure_one_arm.bvh" =>
+        refused_file(&["skeleton not recognised", "only one mirrored pair", "[rig] map"]);
+
+    // a three-frame pose, and frame counts the lines disagree with
+    pose_3_frames: "pose_3_frames.bvh" => daz().unit(2.54).other_motion().keys_from("every frame").key_count(3);
+    frames_header_miscount: "frames_header_miscount.bvh" => detailed("mPelvis", "mHead")
+        .warning("'Frames: 56' but 60 frame lines follow");
+    frames_last_line_cut: "frames_last_line_cut.bvh" => daz().warning("cut short");
+
+    // placement
+    place_far_from_origin: "place_far_from_origin.bvh" => daz().hip_cm(115.0);
+    place_floor_below_zero: "place_floor_below_zero.bvh" => daz().hip_cm(45.0);
+    place_drifting_floor: "place_drifting_floor.bvh" => daz().warning("the floor (the lowest foot over the keys) drifts");
+    place_shadermotion_placeholders: "place_shadermotion_placeholders.bvh" =>
+        detailed("Hips", "Head").unit(100.0).hip_cm(85.0).warning("frames 2-5");
+    place_root_mostly_placeholders: "place_root_mostly_placeholders.bvh" =>
+        refused_file(&["not written", "hips would be", "the input's root jumps", "placeholders"]);
 }
 
 /// Every file in tests/data/wild/ has a case above (a sidecar goes with its BVH), and every case

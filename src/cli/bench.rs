@@ -22,6 +22,10 @@ pub struct BenchArgs {
     /// Folder of BVH on a supported rig, searched recursively (default: the project's test split).
     #[arg(long)]
     pub data: Option<PathBuf>,
+    /// Which of the project's held-out splits: "validation" for choosing a default, "test" to
+    /// report one (ignored with --data).
+    #[arg(long, value_enum, default_value = "test")]
+    pub split: unblock::train::Split,
     #[arg(long, default_value_t = 100)]
     pub clips: usize,
     /// Methods to run, by label ("refine c=0.5") or name ("softmask"); default: all. Refine rows
@@ -37,6 +41,16 @@ pub struct BenchArgs {
     pub out: Option<PathBuf>,
     #[arg(long, value_enum, default_value = "ddim")]
     pub sampler: SamplerKind,
+    /// Denoising steps (default: the sampler's, 50 for ddim).
+    #[arg(long)]
+    pub steps: Option<usize>,
+    /// Refinement interval N in steps (default: steps / 10).
+    #[arg(long)]
+    pub refine_every: Option<usize>,
+    /// U's search range for each key's best-matching frame f_k*, in model frames at 20 fps
+    /// (default: the paper's ±10).
+    #[arg(long)]
+    pub search_frames: Option<i64>,
     #[command(flatten)]
     pub cleanup: CleanupRequest,
     /// Run the ablations (refinement interval, anchored vs running, fast vs 1000-step) instead.
@@ -92,12 +106,27 @@ impl BenchArgs {
 
     /// The `--sampler` family's defaults under the cleanup flags.
     fn sampler(&self) -> Result<SamplerConfig> {
-        Ok(SamplerConfig { cleanup: self.cleanup()?, ..SamplerConfig::of_kind(self.sampler) })
+        let base = SamplerConfig::of_kind(self.sampler);
+        let steps = self.steps.unwrap_or(base.steps);
+        let refine_every = self.refine_every.unwrap_or(if self.steps.is_some() {
+            unblock::detail::sidecar::default_refine_every(steps)
+        } else {
+            base.refine_every
+        });
+        if steps == 0 || refine_every == 0 {
+            anyhow::bail!("--steps and --refine-every must be at least 1");
+        }
+        let search_frames = self.search_frames.unwrap_or(base.search_frames);
+        if !(0..=30).contains(&search_frames) {
+            anyhow::bail!("--search-frames must be in 0..=30 (1.5 s), got {search_frames}");
+        }
+        Ok(SamplerConfig { cleanup: self.cleanup()?, steps, refine_every, search_frames, ..base })
     }
 
     fn options(&self, progress: BenchProgress) -> Result<bench::BenchOptions> {
         Ok(bench::BenchOptions {
             data: self.data.clone(),
+            split: self.split,
             cache: self.cache.clone(),
             clips: self.clips,
             methods: self.methods.clone(),

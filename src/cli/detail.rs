@@ -18,6 +18,8 @@ pub struct DetailArgs {
     /// Blocking files (each written beside itself unless --out is given for a single file).
     #[arg(required = true)]
     pub files: Vec<PathBuf>,
+    /// Output BVH for a single input, its report beside it (out.bvh -> out.report.json; with
+    /// --samples K: out.1.bvh ... out.K.bvh).
     #[arg(long)]
     pub out: Option<PathBuf>,
     /// Detailing method (default: the sidecar's, else refine).
@@ -26,6 +28,8 @@ pub struct DetailArgs {
     /// The same tolerance c on every joint of every key (else the sidecar's per-joint values).
     #[arg(long)]
     pub tolerance: Option<f32>,
+    /// Seed of the sampler's noise; the same seed gives the same output (default: the
+    /// sidecar's, else 0).
     #[arg(long)]
     pub seed: Option<u64>,
     /// Write K variations out.1.bvh ... out.K.bvh (seeds seed, seed+1, ...).
@@ -52,6 +56,10 @@ pub struct DetailArgs {
     /// Skip lifting refined keys out of the ground.
     #[arg(long)]
     pub no_ground_fix: bool,
+    /// Let the first and last keys move in time as inner keys do (default: the shot starts and
+    /// ends on them; the sidecar's retime_ends = true does the same).
+    #[arg(long)]
+    pub retime_ends: bool,
     /// Key frames: auto (at the motion's extremes), every:0.5s, or 0,12,30 (default: the
     /// sidecar's, else the file's stepped keys, else auto for a dense file).
     #[arg(long)]
@@ -79,6 +87,7 @@ impl DetailArgs {
             guidance_weight: self.weight,
             softmask_width: self.width,
             no_ground_fix: self.no_ground_fix,
+            retime_ends: self.retime_ends,
             fps: self.fps,
             cleanup: self.cleanup,
         }

@@ -39,6 +39,13 @@ pub fn inspect(a: &InspectArgs) -> Result<()> {
         })
         .collect();
     println!("body:       {}", mapped.join(" "));
+    if mapping.map.convention == skeleton::STRUCTURE_CONVENTION {
+        println!(
+            "            (no naming convention reads these names: mapped by the skeleton's structure, the hips where \
+             the legs branch off and the chest where the arms do; a [rig] map in {} overrides any joint)",
+            Sidecar::path_for(file).display()
+        );
+    }
     println!("frames:     {} at {:.3} fps ({:.2} s)", bvh.num_frames(), bvh.fps(), bvh.num_frames() as f64 / bvh.fps());
     println!("positions:  channels read as {} ", bvh.position_reading.name());
     if let Some(s) = &shot.sidecar {
@@ -65,11 +72,13 @@ pub fn inspect(a: &InspectArgs) -> Result<()> {
 /// Write the canonical 19-joint rig (Daz names, centimetres, Y up, T-pose at zero rotation).
 #[derive(clap::Args)]
 pub struct TemplateArgs {
+    /// BVH file to write.
     #[arg(long)]
     pub out: PathBuf,
     /// Frames of rest pose to write.
     #[arg(long, default_value_t = 1)]
     pub frames: usize,
+    /// Frame rate of the file written.
     #[arg(long, default_value_t = 30.0)]
     pub fps: f64,
 }
@@ -85,9 +94,12 @@ pub fn template(a: &TemplateArgs) -> Result<()> {
 /// Draw a joint-position strip PNG of each file: its own skeleton and its canonical retarget.
 #[derive(clap::Args)]
 pub struct RenderArgs {
+    /// BVH files, one row each (two without --body-only: the own rig and the canonical body).
     pub files: Vec<PathBuf>,
+    /// PNG file to write.
     #[arg(long)]
     pub out: PathBuf,
+    /// Frames drawn per row, evenly spaced over the range.
     #[arg(long, default_value_t = 8)]
     pub columns: usize,
     /// First and last frame to show (default: the whole file).

@@ -2,6 +2,7 @@
 //! parse, call the library, and print.
 
 pub mod bench;
+pub mod blender_addon;
 pub mod detail;
 pub mod inspect;
 pub mod progress;

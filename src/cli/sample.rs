@@ -12,8 +12,10 @@ use unblock::train::dataset::MocapDataset;
 /// Write unconditioned 3 s samples of the motion prior U on the template rig (30 fps).
 #[derive(clap::Args)]
 pub struct SampleArgs {
+    /// Folder to write sample_0.bvh ... into (and samples.png with --png).
     #[arg(long)]
     pub out: PathBuf,
+    /// Samples to write.
     #[arg(long, default_value_t = 4)]
     pub count: usize,
     #[arg(long, default_value_t = 0)]
@@ -46,7 +48,7 @@ pub fn run(a: &SampleArgs) -> Result<()> {
         let ds = MocapDataset::load(data, &a.cache)?;
         let window = prior.model.config().window_len;
         let real: Vec<_> = ds
-            .test_windows
+            .windows(unblock::train::Split::Test)
             .iter()
             .filter(|w| w.2 == window)
             .map(|&(t, st, v)| features::from_features(&ds.window(t, st, v, false, 0.0).0, MODEL_FPS, [0.0, 0.0]))

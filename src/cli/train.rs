@@ -4,13 +4,14 @@ use std::path::PathBuf;
 use std::time::Duration;
 
 use anyhow::{Context, Result};
+use unblock::eval::bench::ClipGroup;
 use unblock::eval::encoder;
 use unblock::model::denoiser::read_saved_config;
 use unblock::model::diffusion::ScheduleConfig;
 use unblock::model::ModelConfig;
 use unblock::motion::features::{FEATURE_DIM, WINDOW};
 use unblock::train::dataset::{self, MocapDataset};
-use unblock::train::{self as trainer, BatchSource, TrainOptions};
+use unblock::train::{self as trainer, BatchSource, Split, TrainOptions};
 
 use crate::cli::progress::Bar;
 
@@ -178,6 +179,18 @@ pub fn dataset(a: &DatasetArgs) -> Result<()> {
     let t = std::time::Instant::now();
     let ds = load(&data_dir(&a.data), &a.cache)?;
     print!("{}", ds.summary());
+    // The benchmark reports per class, and the test split must hold its share of dance/martial.
+    for split in Split::ALL {
+        let windows = ds.windows(split);
+        let shares: Vec<String> = ClipGroup::ALL
+            .iter()
+            .map(|&g| {
+                let n = windows.iter().filter(|w| ClipGroup::of(&ds.takes[w.0].id) == g).count();
+                format!("{g} {n} ({:.0} %)", 100.0 * n as f64 / windows.len().max(1) as f64)
+            })
+            .collect();
+        println!("{:10}: {}", split.name(), shares.join(", "));
+    }
     println!("loaded in {:.1} s", t.elapsed().as_secs_f64());
     Ok(())
 }

@@ -12,6 +12,11 @@ use unblock::detail::sidecar::Sidecar;
 use unblock::watch::{Control, Daemon, Event, EventKind, JobState, WatchConfig, DEFAULT_QUIET_MS};
 
 /// Watch a folder: every saved BVH (and its .toml sidecar) is detailed into the output folder.
+///
+/// Details what is missing or stale, then again on every save of a BVH or its sidecar (a save
+/// during a run cancels it). In a terminal a dashboard shows the jobs; without one, or with
+/// --headless, stdout carries one JSON object per event. Exit code 0 when done or stopped by a
+/// signal, 1 on an error (with --once: any file failed), 2 for a wrong command line.
 #[derive(clap::Args)]
 pub struct WatchArgs {
     /// Folder watched recursively for *.bvh and their *.toml sidecars.
@@ -19,7 +24,7 @@ pub struct WatchArgs {
     /// Output folder (default: DIR/detailed), subfolders mirrored.
     #[arg(long)]
     pub out: Option<PathBuf>,
-    /// One JSON object per job event on stdout, diagnostics on stderr (also when stdout is not a terminal).
+    /// One JSON object per event on stdout, diagnostics on stderr (also when stdout is not a terminal).
     #[arg(long)]
     pub headless: bool,
     /// Process what is missing or stale, then exit (non-zero if any file failed).

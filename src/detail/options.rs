@@ -32,6 +32,10 @@ pub struct DetailRequest {
     /// Soft-mask half width in seconds (method softmask).
     pub softmask_width: Option<f32>,
     pub no_ground_fix: bool,
+    /// Retime the shot's first and last keys too (default: the sidecar's `retime_ends`, else
+    /// they stay on their frames).
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub retime_ends: bool,
     /// Frame rate of the output (default: the input's, or [`KEY_EXPORT_OUTPUT_FPS`] for a key
     /// export below [`KEY_EXPORT_FPS`]).
     #[serde(default)]
@@ -200,6 +204,7 @@ impl DetailOptions {
         sampler.steps = request.steps.or(sidecar_sampler.map(|s| s.steps)).unwrap_or(sampler.steps);
         sampler.refine_every = request.refine_every.or(sidecar_sampler.map(|s| s.refine_every)).unwrap_or(sampler.refine_every);
         sampler.ground_fix = !request.no_ground_fix;
+        sampler.retime_ends = request.retime_ends || side.retime_ends;
         sampler.cleanup.detail_gain = side.sampler.detail_gain;
         request.cleanup.apply(&mut sampler.cleanup);
         let width_s = request.softmask_width.unwrap_or(side.sampler.softmask_width);

@@ -101,7 +101,21 @@ impl Shot {
             Some(f) => BindPose::Frame(f),
             None => BindPose::Auto,
         };
+        let mut warnings = warnings;
+        warnings.extend(hold_placeholder_frames(&mut bvh, &overrides.map));
         let mapping = RigMapping::new(&bvh, &bind, &overrides, path)?;
+        if mapping.map.convention == skeleton::STRUCTURE_CONVENTION {
+            let pairs: Vec<String> = CANONICAL
+                .iter()
+                .zip(mapping.map.source.iter())
+                .filter_map(|(c, s)| s.map(|s| format!("{}={}", c.name, bvh.joints[s].name)))
+                .collect();
+            warnings.push(format!(
+                "no naming convention reads this rig: mapped by its structure ({}); a [rig] map in {} overrides any joint",
+                pairs.join(", "),
+                Sidecar::path_for(path).display()
+            ));
+        }
         let canonical = mapping.to_canonical(&bvh);
         let blocking = blocking::extract(&bvh, &mapping, sidecar.as_ref(), None, &canonical)
             .map_err(|m| anyhow::anyhow!("{}: {m}", path.display()))?;
@@ -295,7 +309,10 @@ pub fn detail(prior: &Prior, shot: &Shot, opts: &DetailOptions, progress: &mut d
             return Err(DetailError::Options { setting: "tolerance", message: format!("must be in [0, 1], got {c}") });
         }
     }
-    detail_checked(prior, shot, opts, progress).map_err(DetailError::from_sampling)
+    let detailed = detail_checked(prior, shot, opts, progress).map_err(DetailError::from_sampling)?;
+    check_output_placement(shot, &detailed.bvh)
+        .map_err(|m| DetailError::Output(anyhow::anyhow!("{}: not written: {m}", shot.path.display())))?;
+    Ok(detailed)
 }
 
 fn detail_checked(prior: &Prior, shot: &Shot, opts: &DetailOptions, progress: &mut dyn Progress) -> Result<Detailed> {
@@ -312,10 +329,13 @@ fn detail_checked(prior: &Prior, shot: &Shot, opts: &DetailOptions, progress: &m
     // The model's body stands on y = 0. The blocking's floor (its lowest body point over the keys)
     // is moved there and back afterwards, so a character on a platform, or a file whose floor is
     // not at 0, keeps its vertical placement.
-    let floor_cm = keys.iter().map(|k| lowest_point_cm(&shot.canonical, k.frame)).fold(f64::INFINITY, f64::min);
+    // A floor that drifts over the take (mocap whose ground moves, a video-estimated root) is
+    // followed: see [`FloorTrack`].
+    let key_floors: Vec<(f64, f64)> = keys.iter().map(|k| (k.frame as f64 / fps, lowest_point_cm(&shot.canonical, k.frame))).collect();
+    let floor = FloorTrack::new(&key_floors);
     let mut input = shot.canonical.clone();
-    for r in &mut input.root {
-        r[1] -= floor_cm;
+    for (f, r) in input.root.iter_mut().enumerate() {
+        r[1] -= floor.at(f as f64 / fps);
     }
     let key_rows: Vec<Vec<f32>> = keys
         .iter()
@@ -396,8 +416,8 @@ fn detail_checked(prior: &Prior, shot: &Shot, opts: &DetailOptions, progress: &m
         refine::lock_feet_and_smooth_legs(&mut out, &opts.sampler.cleanup);
     }
     let mut model_rate = features::from_features(&out, MODEL_FPS, origin);
-    for r in &mut model_rate.root {
-        r[1] += floor_cm;
+    for (f, r) in model_rate.root.iter_mut().enumerate() {
+        r[1] += floor.at(f as f64 / MODEL_FPS);
     }
     // The output's timeline: the input's, or a key export's keys spread onto `out_fps`.
     let out_fps = opts.output_fps(fps);
@@ -408,7 +428,7 @@ fn detail_checked(prior: &Prior, shot: &Shot, opts: &DetailOptions, progress: &m
         // Nothing goes through the blocking's floor: a foot below it bends its knee (the hips keep
         // their keyed height); whatever is still below lifts the root.
         for f in 0..file_rate.len() {
-            let below = contact::lift_feet_to_floor(&mut file_rate, f, floor_cm);
+            let below = contact::lift_feet_to_floor(&mut file_rate, f, floor.at(f as f64 / out_fps));
             if below > 0.0 {
                 file_rate.root[f][1] += below;
             }
@@ -424,7 +444,7 @@ fn detail_checked(prior: &Prior, shot: &Shot, opts: &DetailOptions, progress: &m
         .enumerate()
         .map(|(i, k)| ModelKey { frame: out_frame(k.frame) as i64, pose: key_rows[i].clone(), tolerance: tolerances[i], posed: k.posed })
         .collect();
-    let landed = refine::retime(&probes, &out_rows, out_frames, search);
+    let landed = refine::retime(&probes, &out_rows, out_frames, search, opts.sampler.retime_ends);
     let key_reports: Vec<KeyReport> = keys
         .iter()
         .enumerate()
@@ -450,6 +470,7 @@ fn detail_checked(prior: &Prior, shot: &Shot, opts: &DetailOptions, progress: &m
         })
         .collect();
     let mut warnings = shot.warnings.clone();
+    warnings.extend(floor.warning());
     warnings.extend(placement_warnings(&key_reports));
 
     let whole_jitter = metrics::jitter(&model_rate);
@@ -477,6 +498,228 @@ fn detail_checked(prior: &Prior, shot: &Shot, opts: &DetailOptions, progress: &m
         content_hash: None,
     };
     Ok(Detailed { bvh, report, model_rate })
+}
+
+/// The floor under a shot over time (centimetres, canonical body): the lowest body point over
+/// the keys, or where the floor drifts, a straight line under the keys. The line is fitted to
+/// each key's lowest point, leaving out keys more than [`AIRBORNE_CM`] above it (a jump's apex, a
+/// lifted foot), and lowered onto the lowest of the others. It is used where it drifts more than
+/// [`FLOOR_DRIFT_CM`] over the take: a mocap ground that moves 13-25 cm over a walk (Xsens MVN,
+/// MotionAnalysis) or a video-estimated root, where one floor left the later keys floating and
+/// the model, which stands on its own floor, pulled them down. Every other shot keeps one floor,
+/// as before the line existed (samples/jump.bvh, walk.bvh: the same bytes).
+struct FloorTrack {
+    /// floor(t) = intercept + slope * t, t clamped to [start, end] (the first and last key, s).
+    intercept: f64,
+    slope: f64,
+    start: f64,
+    end: f64,
+}
+
+/// Drift of the floor line over the take (cm) from which it is followed rather than held.
+const FLOOR_DRIFT_CM: f64 = PLACEMENT_WARNING_M * 100.0;
+/// Keys whose lowest point is more than this above the floor line (cm) do not set it.
+const AIRBORNE_CM: f64 = 5.0;
+
+impl FloorTrack {
+    fn new(key_floors: &[(f64, f64)]) -> FloorTrack {
+        let lowest = key_floors.iter().map(|k| k.1).fold(f64::INFINITY, f64::min);
+        let start = key_floors.iter().map(|k| k.0).fold(f64::INFINITY, f64::min);
+        let end = key_floors.iter().map(|k| k.0).fold(f64::NEG_INFINITY, f64::max);
+        let constant = FloorTrack { intercept: lowest, slope: 0.0, start, end };
+        if key_floors.len() < 3 || !(end > start) {
+            return constant;
+        }
+        let fit = |pts: &[(f64, f64)]| {
+            let n = pts.len() as f64;
+            let (mt, mf) = (pts.iter().map(|p| p.0).sum::<f64>() / n, pts.iter().map(|p| p.1).sum::<f64>() / n);
+            let var = pts.iter().map(|p| (p.0 - mt).powi(2)).sum::<f64>();
+            let slope = if var > 0.0 { pts.iter().map(|p| (p.0 - mt) * (p.1 - mf)).sum::<f64>() / var } else { 0.0 };
+            (mf - slope * mt, slope)
+        };
+        let mut kept = key_floors.to_vec();
+        let mut line = fit(&kept);
+        for _ in 0..3 {
+            let on_floor: Vec<(f64, f64)> = key_floors.iter().copied().filter(|k| k.1 - (line.0 + line.1 * k.0) <= AIRBORNE_CM).collect();
+            if on_floor.len() < 2 || on_floor.len() == kept.len() {
+                break;
+            }
+            kept = on_floor;
+            line = fit(&kept);
+        }
+        if !((line.1 * (end - start)).abs() > FLOOR_DRIFT_CM) {
+            return constant;
+        }
+        let lowest_residual = kept.iter().map(|k| k.1 - (line.0 + line.1 * k.0)).fold(0.0, f64::min);
+        FloorTrack { intercept: line.0 + lowest_residual, slope: line.1, start, end }
+    }
+
+    /// The floor at time `t` (s).
+    fn at(&self, t: f64) -> f64 {
+        self.intercept + self.slope * t.clamp(self.start, self.end)
+    }
+
+    /// Told to the user where the floor is followed.
+    fn warning(&self) -> Option<String> {
+        (self.slope != 0.0).then(|| {
+            format!(
+                "the floor (the lowest foot over the keys) drifts {:+.0} cm over the take ({:.0} cm at {:.1} s, {:.0} cm at {:.1} s; \
+                 a drifting mocap floor or an estimated root?): the output follows it",
+                self.at(self.end) - self.at(self.start),
+                self.at(self.start),
+                self.start,
+                self.at(self.end),
+                self.end
+            )
+        })
+    }
+}
+
+/// Root speed (leg lengths per second, about 20 m/s) no body reaches: a jump of the root faster
+/// than this, to somewhere more than [`PLACEHOLDER_FAR_LEGS`] leg lengths from the take's median,
+/// is a placeholder frame.
+const TELEPORT_LEGS_PER_S: f64 = 24.0;
+/// Distance from the take's median root (leg lengths, about 10 m) beyond which a frame reached by
+/// a teleport is a placeholder.
+const PLACEHOLDER_FAR_LEGS: f64 = 12.0;
+
+/// Frames an exporter wrote as placeholders where it had no data: runs of frames that the root
+/// enters and leaves by a teleport, far from the rest of the take. ShaderMotion's decoder (Unity,
+/// VRChat video capture) writes such frames before it locks on to the video, the root at ±1460
+/// units (1.46 km in its metres) and the rotations garbage; read as motion, they set the floor
+/// 1.46 km down and the detailed root came out 161 m below the input's. They are held at the
+/// nearest real frame (its whole row), and the user is told which. Files where the real frames
+/// cannot be told from the placeholders are left as they are (the output check then refuses them).
+fn hold_placeholder_frames(bvh: &mut Bvh, user_map: &BTreeMap<String, String>) -> Option<String> {
+    let map = skeleton::map_bvh(bvh, user_map, "").ok()?;
+    let (hip, thigh, foot) = (map.source[0]?, map.source[skeleton::index_of("lThigh")?]?, map.source[skeleton::index_of("lFoot")?]?);
+    let mut leg = 0.0;
+    let mut j = foot;
+    while j != thigh {
+        leg += crate::motion::kinematics::norm(bvh.joints[j].offset);
+        j = bvh.joints[j].parent?;
+    }
+    let n = bvh.num_frames();
+    if n < 3 || !(leg > 0.0) {
+        return None;
+    }
+    let pos: Vec<[f64; 3]> = (0..n).map(|f| crate::motion::pose::bvh_world_positions(bvh, f)[hip]).collect();
+    let dist = |a: [f64; 3], b: [f64; 3]| crate::motion::kinematics::norm(crate::motion::kinematics::sub(a, b));
+    let median = std::array::from_fn(|a| {
+        let mut v: Vec<f64> = pos.iter().map(|p| p[a]).collect();
+        v.sort_by(f64::total_cmp);
+        v[n / 2]
+    });
+    let step_limit = (TELEPORT_LEGS_PER_S * bvh.frame_time).max(0.5) * leg;
+    let far = PLACEHOLDER_FAR_LEGS * leg;
+    // Runs of frames without a teleport between them; a run wholly far away is placeholders.
+    let mut held = vec![false; n];
+    let mut start = 0;
+    let mut teleports = 0;
+    for f in 1..=n {
+        if f == n || dist(pos[f], pos[f - 1]) > step_limit {
+            teleports += (f < n) as usize;
+            if (start..f).all(|g| dist(pos[g], median) > far) {
+                held[start..f].iter_mut().for_each(|h| *h = true);
+            }
+            start = f;
+        }
+    }
+    // Placeholders are a few frames among real ones; where they are a third of the take or the
+    // root teleports on more than a tenth of the frames, which frames are real cannot be told.
+    let count = held.iter().filter(|h| **h).count();
+    if count == 0 || count * 3 > n || teleports > (n / 10).max(4) {
+        return None;
+    }
+    let worst = (0..n).filter(|&f| held[f]).map(|f| dist(pos[f], median)).fold(0.0, f64::max);
+    let channels = bvh.num_channels;
+    for f in (0..n).filter(|&f| held[f]) {
+        let from = (0..f).rev().find(|&g| !held[g]).or_else(|| (f + 1..n).find(|&g| !held[g])).expect("a real frame");
+        let row = bvh.motion[from * channels..(from + 1) * channels].to_vec();
+        bvh.motion[f * channels..(f + 1) * channels].copy_from_slice(&row);
+    }
+    let cm_per_unit = crate::motion::retarget::guess_cm_per_unit(leg);
+    Some(format!(
+        "{}: the root jumps up to {:.0} m away from the rest of the take and back (placeholder frames an exporter wrote without \
+         data, as ShaderMotion's decoder does); held at the nearest real frame, and the output holds them too",
+        frame_list(&held),
+        worst * cm_per_unit / 100.0
+    ))
+}
+
+/// "frames 2-9, 15" for the frames marked true (the first 8 runs).
+fn frame_list(marked: &[bool]) -> String {
+    let mut runs: Vec<(usize, usize)> = Vec::new();
+    for (f, &m) in marked.iter().enumerate() {
+        match runs.last_mut() {
+            Some(r) if m && r.1 + 1 == f => r.1 = f,
+            _ if m => runs.push((f, f)),
+            _ => {}
+        }
+    }
+    let shown: Vec<String> = runs.iter().take(8).map(|&(a, b)| if a == b { a.to_string() } else { format!("{a}-{b}") }).collect();
+    let more = if runs.len() > 8 { format!(" and {} more runs", runs.len() - 8) } else { String::new() };
+    let word = if marked.iter().filter(|m| **m).count() == 1 { "frame" } else { "frames" };
+    format!("{word} {}{more}", shown.join(", "))
+}
+
+/// Farthest the output's hips may be from the input's at the same time before the output is
+/// refused: vertically, in leg lengths (about 1.3 m; the model moves the hips centimetres, a
+/// retimed key a jump's height), and in the plane, in leg lengths (about 10 m; a key retimed by
+/// 0.5 s in a sprint moves 4-5 m).
+const OUTPUT_VERTICAL_LEGS: f64 = 1.5;
+const OUTPUT_PLANAR_LEGS: f64 = 12.0;
+
+/// The last check before writing: the output's hips stay near the input's at every frame, along
+/// the file's own up axis and in its units. A failure names the frame and both positions.
+fn check_output_placement(shot: &Shot, out: &Bvh) -> Result<(), String> {
+    let m = &shot.mapping;
+    let hip = m.map.source[0].expect("the hips are mapped");
+    let up = m.world_to_canonical[1];
+    let leg_units = crate::motion::retarget::canonical_leg_length() / m.leg_scale;
+    let (fps_in, fps_out) = (shot.bvh.fps(), out.fps());
+    let last_in = shot.bvh.num_frames() - 1;
+    let (dot, sub) = (crate::motion::kinematics::dot, crate::motion::kinematics::sub);
+    for f in 0..out.num_frames() {
+        let g = ((f as f64 * fps_in / fps_out).round() as usize).min(last_in);
+        let a = crate::motion::pose::bvh_world_positions(&shot.bvh, g)[hip];
+        let b = crate::motion::pose::bvh_world_positions(out, f)[hip];
+        let d = sub(b, a);
+        let vertical = dot(d, up);
+        let planar = crate::motion::kinematics::norm(crate::motion::kinematics::sub(d, crate::motion::kinematics::scale(up, vertical)));
+        let metres = |units: f64| units * m.cm_per_unit / 100.0;
+        if !(vertical.abs() <= OUTPUT_VERTICAL_LEGS * leg_units && planar <= OUTPUT_PLANAR_LEGS * leg_units) {
+            // The likely cause: the input's root teleporting next to that frame.
+            let step_limit = (TELEPORT_LEGS_PER_S * shot.bvh.frame_time).max(0.5) * leg_units;
+            let jump = [g.checked_sub(1), (g < last_in).then_some(g + 1)]
+                .into_iter()
+                .flatten()
+                .map(|h| (h, crate::motion::kinematics::norm(sub(crate::motion::pose::bvh_world_positions(&shot.bvh, h)[hip], a))))
+                .filter(|(_, d)| *d > step_limit)
+                .max_by(|x, y| x.1.total_cmp(&y.1));
+            let cause = match jump {
+                Some((h, d)) => format!(
+                    "the input's root jumps {:.0} m between its frames {} and {} and too many frames do so to tell the \
+                     real ones from placeholders; fix or cut those frames",
+                    metres(d),
+                    g.min(h),
+                    g.max(h)
+                ),
+                None => "the placement went wrong; look at the input's root at that frame".to_string(),
+            };
+            return Err(format!(
+                "at output frame {f} the hips would be {:.2} m {} and {:.2} m aside from the input's at its frame {g} \
+                 (input hips at {:?}, output at {:?}, file units; ~{} cm per unit): {cause}",
+                metres(vertical.abs()),
+                if vertical < 0.0 { "below" } else { "above" },
+                metres(planar),
+                a.map(|x| (x * 1000.0).round() / 1000.0),
+                b.map(|x| (x * 1000.0).round() / 1000.0),
+                m.cm_per_unit
+            ));
+        }
+    }
+    Ok(())
 }
 
 /// Height of the body's lowest point (joints and End Sites) at frame `f`, centimetres.
@@ -616,4 +859,28 @@ pub fn report_path(out: &Path) -> PathBuf {
         keep -= 1;
     }
     report.with_file_name(format!("{}{SUFFIX}", &stem[..keep]))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_floor_is_held_unless_it_drifts() {
+        // A jump: the apex key's lowest point 40 cm up; a walk's keys a few cm apart: one floor.
+        let jump = [(0.0, 1.0), (0.5, 0.0), (0.8, 40.0), (1.1, 2.0), (2.0, 1.0)];
+        let t = FloorTrack::new(&jump);
+        assert_eq!((t.at(0.0), t.at(0.8), t.at(2.0)), (0.0, 0.0, 0.0));
+        assert!(t.warning().is_none());
+        let walk = [(0.0, 3.0), (0.8, 0.0), (1.6, 4.0), (2.4, 1.0), (3.2, 3.5), (4.0, 0.5)];
+        assert_eq!(FloorTrack::new(&walk).slope, 0.0);
+        // The ground rising 5 cm a second over 6 s, one key lifted 30 cm: followed, under every key
+        // on the floor, and said.
+        let drift: Vec<(f64, f64)> = (0..11).map(|i| (i as f64 * 0.5, 2.5 * i as f64 + if i == 5 { 30.0 } else { 0.0 })).collect();
+        let t = FloorTrack::new(&drift);
+        assert!((t.slope - 5.0).abs() < 1e-9, "{}", t.slope);
+        assert!(drift.iter().filter(|k| k.0 != 2.5).all(|k| (t.at(k.0) - k.1).abs() < 1e-9));
+        assert!(t.warning().unwrap().contains("drifts +25 cm"), "{:?}", t.warning());
+        assert_eq!((t.at(-1.0), t.at(9.0)), (t.at(0.0), t.at(5.0)), "held past the first and last key");
+    }
 }

@@ -14,6 +14,8 @@
 //! method = "refine"         # optional: refine | no-tolerance | blend | softmask |
 //!                           #   guidance | inbetween; default "refine"
 //! seed = 7                  # optional: random seed, an integer >= 0; default: none given
+//! retime_ends = false       # optional: let the first and last keys move in time as inner
+//!                           #   keys do; default false (the shot starts and ends on them)
 //!
 //! [tolerance]               # optional
 //! posed = 0.85              # tolerance of joints posed in a key; default 0.85
@@ -210,6 +212,8 @@ pub struct Sidecar {
     pub keys: Option<Vec<usize>>,
     pub method: Method,
     pub seed: Option<u64>,
+    /// Retime the first and last keys too (default: they stay on their frames).
+    pub retime_ends: bool,
     pub tolerance: Tolerance,
     pub sampler: Sampler,
     /// `[[key]]` tables, sorted by frame, at most one per frame.
@@ -242,6 +246,7 @@ impl Default for Sidecar {
             keys: None,
             method: Method::default(),
             seed: None,
+            retime_ends: false,
             tolerance: Tolerance::default(),
             sampler: Sampler::default(),
             key_overrides: Vec::new(),
@@ -486,6 +491,7 @@ struct RawSidecar {
     keys: Option<Spanned<Vec<Spanned<i64>>>>,
     method: Option<Spanned<String>>,
     seed: Option<Spanned<i64>>,
+    retime_ends: Option<bool>,
     tolerance: Option<RawTolerance>,
     sampler: Option<RawSampler>,
     #[serde(default)]
@@ -745,6 +751,7 @@ impl Sidecar {
             }
             out.seed = Some(v as u64);
         }
+        out.retime_ends = raw.retime_ends.unwrap_or(false);
 
         // [tolerance]
         if let Some(t) = raw.tolerance {

@@ -438,10 +438,10 @@ impl MotionEncoder {
 }
 
 /// Normalised windows of a split, no augmentation (mirror off, yaw 0), padded like training
-/// windows. `test` picks the held-out split.
-pub fn dataset_windows(ds: &MocapDataset, test: bool) -> Vec<Vec<f32>> {
-    let list = if test { &ds.test_windows } else { &ds.train_windows };
-    list.iter()
+/// windows.
+pub fn dataset_windows(ds: &MocapDataset, split: crate::train::Split) -> Vec<Vec<f32>> {
+    ds.windows(split)
+        .iter()
         .map(|&(t, s, v)| {
             let (mut w, _) = ds.window(t, s, v, false, 0.0);
             ds.normalizer.normalize(&mut w);
@@ -677,7 +677,7 @@ fn fit_encoder_with_progress(
         train_windows: pool.len(),
     };
     let mut enc = MotionEncoder::from_parts(cfg, params, meta)?;
-    let test: Vec<Vec<f32>> = dataset_windows(ds, true).into_iter().take(256).collect();
+    let test: Vec<Vec<f32>> = dataset_windows(ds, crate::train::Split::Validation).into_iter().take(256).collect();
     enc.meta.test_loss = if test.is_empty() { None } else { Some(enc.reconstruction_loss(&test)?) };
     enc.meta.wall_s = start.elapsed().as_secs_f64();
     let summary = EncoderSummary {

@@ -9,6 +9,10 @@
 //! the refined key out of the ground, re-orthonormalise its 6D rotations, rebuild X by linear
 //! interpolation of the refined keys, and continue denoising R with the new X.
 //! R and U are one network (U = the learned null condition); when both run they share one batch.
+//!
+//! Shot ends: only inner keys are retimed. The shot's first and last keys search U's prediction
+//! at their own frame only, and the sampled window is eased onto them there ([`pin_end_keys`]),
+//! so a shot starts and ends on its keys; `retime_ends` restores the free search.
 
 use anyhow::Result;
 use candle_core::{Device, Tensor};
@@ -34,8 +38,13 @@ pub struct SamplerConfig {
     pub steps: usize,
     /// Refinement interval N in steps.
     pub refine_every: usize,
+    /// U's search range for f_k* around each key, in model frames (the paper's ±10).
+    pub search_frames: i64,
     /// Lift refined keys whose feet go below the floor.
     pub ground_fix: bool,
+    /// Let the shot's first and last keys move in time as inner keys do (off: they stay on
+    /// their authored frames).
+    pub retime_ends: bool,
     /// The stages run on each sampled window after denoising.
     pub cleanup: Cleanup,
 }
@@ -47,7 +56,12 @@ pub struct SamplerSummary {
     /// Denoising steps actually run (DDPM: every timestep of the schedule).
     pub steps: usize,
     pub refine_every: usize,
+    #[serde(default = "default_search_frames")]
+    pub search_frames: i64,
     pub ground_fix: bool,
+    /// False in reports written before shot ends were pinned (they retimed them).
+    #[serde(default)]
+    pub retime_ends: bool,
     /// Its fields sit beside the others, as in reports written before they were grouped.
     #[serde(flatten)]
     pub cleanup: Cleanup,
@@ -56,7 +70,15 @@ pub struct SamplerSummary {
 impl Default for SamplerSummary {
     /// Nothing run: no steps, every cleanup stage off.
     fn default() -> Self {
-        SamplerSummary { kind: String::new(), steps: 0, refine_every: 0, ground_fix: false, cleanup: Cleanup::OFF }
+        SamplerSummary {
+            kind: String::new(),
+            steps: 0,
+            refine_every: 0,
+            search_frames: SEARCH_FRAMES,
+            ground_fix: false,
+            retime_ends: false,
+            cleanup: Cleanup::OFF,
+        }
     }
 }
 
@@ -67,7 +89,9 @@ impl SamplerSummary {
             kind: sampler.kind.name().into(),
             steps: sampler.steps_per_window(timesteps),
             refine_every: sampler.refine_every,
+            search_frames: sampler.search_frames,
             ground_fix: sampler.ground_fix,
+            retime_ends: sampler.retime_ends,
             cleanup: sampler.cleanup,
         }
     }
@@ -76,8 +100,10 @@ impl SamplerSummary {
     /// 6 Hz, trunk 4 Hz, keys softened 4 Hz, detail gain 1.5, foot lock on, legs 4 Hz".
     pub fn describe(&self) -> String {
         let ground_fix = if self.ground_fix { "on" } else { "off" };
+        let ends = if self.retime_ends { ", shot ends retimed" } else { "" };
+        let search = if self.search_frames != SEARCH_FRAMES { format!(", search ±{}", self.search_frames) } else { String::new() };
         format!(
-            "{} {} steps, refine every {}, ground fix {ground_fix}, {}",
+            "{} {} steps, refine every {}{search}, ground fix {ground_fix}{ends}, {}",
             self.kind,
             self.steps,
             self.refine_every,
@@ -89,15 +115,23 @@ impl SamplerSummary {
 impl SamplerConfig {
     /// 50 DDIM steps, refinement every 5 steps: 10 refinement events, as the paper's N=100 of 1000.
     pub fn fast() -> SamplerConfig {
-        SamplerConfig { kind: SamplerKind::Ddim, steps: 50, refine_every: 5, ground_fix: true, cleanup: Cleanup::default() }
+        SamplerConfig {
+            kind: SamplerKind::Ddim,
+            steps: 50,
+            refine_every: 5,
+            search_frames: SEARCH_FRAMES,
+            ground_fix: true,
+            retime_ends: false,
+            cleanup: Cleanup::default(),
+        }
     }
     /// The paper's sampler: 1000 DDPM steps, refinement every 100.
     pub fn paper() -> SamplerConfig {
         SamplerConfig { kind: SamplerKind::Ddpm, steps: 1000, refine_every: 100, ..SamplerConfig::fast() }
     }
-    /// This sampler's kind, steps and interval with `other`'s ground fix and cleanup stages.
+    /// This sampler's kind, steps and interval with `other`'s ground fix, shot ends and cleanup stages.
     pub fn with_cleanup_of(self, other: &SamplerConfig) -> SamplerConfig {
-        SamplerConfig { ground_fix: other.ground_fix, cleanup: other.cleanup, ..self }
+        SamplerConfig { ground_fix: other.ground_fix, retime_ends: other.retime_ends, cleanup: other.cleanup, ..self }
     }
     /// The defaults of a sampler family.
     pub fn of_kind(kind: SamplerKind) -> SamplerConfig {
@@ -129,6 +163,10 @@ const TIE_BREAK: f32 = 1e-4;
 /// U's search range around a key's authored frame: ±0.5 s at 20 fps (the paper's ±10 frames).
 pub const SEARCH_FRAMES: i64 = 10;
 
+fn default_search_frames() -> i64 {
+    SEARCH_FRAMES
+}
+
 /// Squared distance between a key and a frame on the key's posed joints (raw features).
 pub fn key_distance(key: &ModelKey, row: &[f32]) -> f32 {
     (0..NUM_JOINTS).filter(|&j| key.posed[j]).flat_map(joint_dims).map(|d| (key.pose[d] - row[d]).powi(2)).sum()
@@ -157,9 +195,19 @@ pub fn best_match(key: &ModelKey, rows: &[f32], valid: usize, search: i64) -> us
 /// that best match them jointly under the constraint that the order is kept (strictly
 /// increasing frames: two keys never land on one frame, a later key never before an earlier
 /// one). Dynamic programming over each key's window, minimising the summed match distance.
-pub fn retime(keys: &[ModelKey], rows: &[f32], valid: usize, search: i64) -> Vec<usize> {
+/// Unless `retime_ends`, the first and last keys stay on their authored frames (the sampler
+/// pins them there, [`pin_end_keys`]).
+pub fn retime(keys: &[ModelKey], rows: &[f32], valid: usize, search: i64, retime_ends: bool) -> Vec<usize> {
     let last = valid as i64 - 1;
-    let windows: Vec<(i64, i64)> = keys.iter().map(|k| ((k.frame - search).max(0), (k.frame + search).min(last).max(0))).collect();
+    let is_end = |i: usize| !retime_ends && (i == 0 || i + 1 == keys.len());
+    let windows: Vec<(i64, i64)> = keys
+        .iter()
+        .enumerate()
+        .map(|(i, k)| {
+            let reach = if is_end(i) { 0 } else { search };
+            ((k.frame - reach).max(0).min(last.max(0)), (k.frame + reach).min(last).max(0))
+        })
+        .collect();
     let cost = |i: usize, f: i64| {
         let k = &keys[i];
         key_distance(k, &rows[f as usize * FEATURE_DIM..(f as usize + 1) * FEATURE_DIM]) + TIE_BREAK * (f - k.frame).abs() as f32
@@ -240,19 +288,62 @@ pub fn build_condition(keys: &[(i64, Vec<f32>)], carried: &[(usize, Vec<f32>)], 
     x
 }
 
-/// Constraint refinement of every key from U's prediction (raw rows).
-fn refine_keys(problem: &WindowProblem, current: &mut [Vec<f32>], u_pred: &[f32], running: bool, ground_fix: bool) {
+/// The keys of `problem` that are the shot's first or last key and fall inside this window
+/// (a long shot's windows each hold every key, at window-relative frames).
+pub fn end_keys(problem: &WindowProblem) -> Vec<usize> {
+    let n = problem.keys.len();
+    let inside = |k: usize| (0..problem.valid as i64).contains(&problem.keys[k].frame);
+    let mut ends: Vec<usize> = [0, n.saturating_sub(1)].into_iter().filter(|&k| k < n && inside(k)).collect();
+    ends.dedup();
+    ends
+}
+
+/// Frames over which a pinned end key's correction fades out: 0.5 s at the model rate.
+pub const PIN_EASE_FRAMES: usize = 10;
+
+/// Eases raw rows [frames × FEATURE_DIM] onto each pinned key: at the key's frame the root and
+/// the key's posed joints take the key's values `targets[i]`, and the correction fades to 0 over
+/// [`PIN_EASE_FRAMES`] on either side (a raised cosine), so the motion's own detail is kept.
+/// 6D values are left for the caller to re-orthonormalise.
+pub fn pin_end_keys(rows: &mut [f32], valid: usize, pins: &[(&ModelKey, &[f32])]) {
+    for (key, target) in pins {
+        let f = key.frame as usize;
+        let dims: Vec<usize> = (0..ROOT_DIMS).chain((0..NUM_JOINTS).filter(|&j| key.posed[j]).flat_map(joint_dims)).collect();
+        let delta: Vec<f32> = dims.iter().map(|&d| target[d] - rows[f * FEATURE_DIM + d]).collect();
+        let lo = f.saturating_sub(PIN_EASE_FRAMES);
+        let hi = (f + PIN_EASE_FRAMES).min(valid.saturating_sub(1));
+        for g in lo..=hi {
+            let x = (g as f32 - f as f32).abs() / PIN_EASE_FRAMES as f32;
+            let w = 0.5 * (1.0 + (std::f32::consts::PI * x).cos());
+            for (&d, dv) in dims.iter().zip(&delta) {
+                rows[g * FEATURE_DIM + d] += w * dv;
+            }
+        }
+    }
+}
+
+/// Constraint refinement of every key from U's prediction (raw rows). Keys in `pinned` take U's
+/// proposal at their own frame (no search).
+fn refine_keys(
+    problem: &WindowProblem,
+    current: &mut [Vec<f32>],
+    u_pred: &[f32],
+    running: bool,
+    sampler: &SamplerConfig,
+    pinned: &[usize],
+) {
     for (k, key) in problem.keys.iter().enumerate() {
         if key.frame < 0 || key.frame >= problem.valid as i64 {
             continue;
         }
-        let star = best_match(key, u_pred, problem.valid, SEARCH_FRAMES);
+        let search = if pinned.contains(&k) { 0 } else { sampler.search_frames };
+        let star = best_match(key, u_pred, problem.valid, search);
         let proposal = &u_pred[star * FEATURE_DIM..(star + 1) * FEATURE_DIM];
         let c = tolerance_row(key);
         let base: Vec<f32> = if running { current[k].clone() } else { key.pose.clone() };
         let mut refined: Vec<f32> = (0..FEATURE_DIM).map(|d| c[d] * base[d] + (1.0 - c[d]) * proposal[d]).collect();
         orthonormalize_row(&mut refined);
-        if ground_fix {
+        if sampler.ground_fix {
             lift_out_of_ground(&mut refined);
         }
         current[k] = refined;
@@ -289,6 +380,7 @@ pub fn sample_window(
     let (model, sched, norm) = (&prior.model, &prior.schedule, &prior.normalizer);
     let frames = model.config().window_len;
     let mut refined: Vec<Vec<f32>> = problem.keys.iter().map(|k| k.pose.clone()).collect();
+    let pinned = if sampler.retime_ends { Vec::new() } else { end_keys(problem) };
     let keyed =
         |refined: &[Vec<f32>]| -> Vec<(i64, Vec<f32>)> { problem.keys.iter().zip(refined).map(|(k, r)| (k.frame, r.clone())).collect() };
     let mut x_cond = to_tensor(&normalized(norm, &build_condition(&keyed(&refined), &problem.carried, frames)), 1, frames)?;
@@ -321,7 +413,7 @@ pub fn sample_window(
                 if step % sampler.refine_every == 0 {
                     let (r, u) = forward_r_and_u(model, x_t, &r_cond, t, &both_keep)?;
                     let u_raw = raw(norm, &u)?;
-                    refine_keys(problem, &mut refined, &u_raw, running, sampler.ground_fix);
+                    refine_keys(problem, &mut refined, &u_raw, running, sampler, &pinned);
                     let x = build_condition(&keyed(&refined), &problem.carried, frames);
                     x_cond = to_tensor(&normalized(norm, &x), 1, frames)?;
                     r_cond = model.condition(&x_cond, posed.as_ref())?;
@@ -357,6 +449,9 @@ pub fn sample_window(
     let out = if sampler.cleanup.foot_lock { lock_feet_in_window(norm, &out, problem.valid, &sampler.cleanup)? } else { out };
     let out = constrain(out)?;
     let mut rows = raw(norm, &out)?;
+    // The shot starts and ends on its (refined) end keys; after the cleanup, so they hold.
+    let pins: Vec<(&ModelKey, &[f32])> = pinned.iter().map(|&k| (&problem.keys[k], refined[k].as_slice())).collect();
+    pin_end_keys(&mut rows, problem.valid, &pins);
     rows.truncate(problem.valid * FEATURE_DIM);
     for row in rows.chunks_mut(FEATURE_DIM) {
         orthonormalize_row(row);

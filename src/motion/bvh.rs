@@ -14,9 +14,9 @@
 //! Every refusal is a [`BvhError::AtLine`] naming the file and line. No input makes the reader
 //! panic, recurse or allocate beyond what the input's size allows: nesting is an explicit stack
 //! (at most `MAX_DEPTH` deep), and `Frames:` only sizes the motion buffer up to the values the
-//! rest of the file can hold. What it can read past (one frame line more than `Frames:` says,
-//! text after the last frame, a second End Site) comes back as warnings from
-//! [`Bvh::parse_with_warnings`].
+//! rest of the file can hold. What it can read past (a `Frames:` count the frame lines disagree
+//! with: the lines are read; a last frame line cut short: dropped; text after the last frame; a
+//! second End Site) comes back as warnings from [`Bvh::parse_with_warnings`].
 //!
 //! The writer keeps the input's hierarchy, names, offsets, End Sites, channel orders and frame
 //! time exactly (shortest text that reads back as the same f64) and prints motion with 6 decimals.
@@ -205,7 +205,7 @@ impl Bvh {
     }
 
     /// Parses BVH text and says what it read past, one sentence per oddity starting "line N: ",
-    /// e.g. "line 205: one more frame line than 'Frames: 200' says; using 200".
+    /// e.g. "line 205: 'Frames: 200' but 201 frame lines follow; reading 201".
     pub fn parse_with_warnings(bytes: &[u8], origin: &Path) -> Result<(Bvh, Vec<String>), BvhError> {
         let at = |(line, message): Refusal| BvhError::AtLine { path: origin.to_owned(), line, message };
         let text = decode(bytes).map_err(at)?;
@@ -904,19 +904,71 @@ fn read_motion(lines: &mut Lines<'_>, num_channels: usize, warnings: &mut Vec<St
     let values_possible = lines.bytes_left() / 2 + 1;
     let reserve = frames.checked_mul(num_channels).filter(|&n| n <= values_possible).unwrap_or(0);
     let mut motion = Vec::with_capacity(reserve);
+    // Readers disagree with `Frames:` when it is wrong; Blender's and three.js's take the frame
+    // lines that are there, and so does this one, with a warning. A last line cut short (an
+    // interrupted write) is dropped, with a warning. A count well above the lines that follow is a
+    // cut file and is refused (see [`frames_missing_allowed`]).
     let mut seen = 0;
-    while seen < frames {
-        let Some((n, line)) = lines.next() else {
-            return Err((lines.last_content, format!("'Frames: {frames}' but {seen} frame lines follow (file truncated?)")));
-        };
-        if line.bytes().all(|b| b.is_ascii_whitespace()) {
+    let mut last_frame_line = time_at;
+    // A frame line with too few values: fine only as the file's last frame line.
+    let mut cut: Option<(usize, usize, Refusal)> = None;
+    while let Some((n, line)) = lines.next() {
+        let Some(first) = line.split_ascii_whitespace().next() else {
             continue;
+        };
+        if !first.starts_with(|c: char| c.is_ascii_digit() || matches!(c, '-' | '+' | '.')) {
+            if seen < frames && cut.is_none() {
+                // Text where a declared frame should be is an error on its line.
+                read_frame_line(line, n, seen, num_channels, &mut motion)?;
+            }
+            warnings.push(format!("line {n}: ignoring the text after the last frame, from {}", quote(line.trim())));
+            break;
         }
-        read_frame_line(line, n, seen, num_channels, &mut motion)?;
-        seen += 1;
+        if let Some((_, _, refusal)) = cut.take() {
+            return Err(refusal);
+        }
+        let before = motion.len();
+        match read_frame_line(line, n, seen, num_channels, &mut motion) {
+            Ok(()) => {
+                seen += 1;
+                last_frame_line = n;
+            }
+            Err(refusal) => {
+                let values = motion.len() - before;
+                motion.truncate(before);
+                let all_numbers = line.split_ascii_whitespace().all(|w| w.parse::<f64>().is_ok_and(f64::is_finite));
+                if all_numbers && values < num_channels {
+                    cut = Some((n, values, refusal));
+                } else {
+                    return Err(refusal);
+                }
+            }
+        }
     }
-    read_after_last_frame(lines, frames, warnings)?;
+    let short_of = frames.saturating_sub(seen);
+    if seen == 0 || short_of > frames_missing_allowed(frames) {
+        return Err(match cut {
+            Some((_, _, refusal)) => refusal,
+            None => {
+                (lines.last_content.max(last_frame_line), format!("'Frames: {frames}' but {seen} frame lines follow (file truncated?)"))
+            }
+        });
+    }
+    if let Some((n, values, _)) = cut {
+        warnings
+            .push(format!("line {n}: the last frame line is cut short ({values} of {num_channels} values; file truncated?); dropped it"));
+    }
+    if seen != frames {
+        warnings.push(format!("line {last_frame_line}: 'Frames: {frames}' but {seen} frame lines follow; reading {seen}"));
+    }
     Ok((frame_time, motion))
+}
+
+/// How many of the frames `Frames:` promises may be missing before the file counts as cut off
+/// rather than miscounted: a tenth of them (none of a file under 10 frames, where one missing
+/// line is a third of a pose).
+fn frames_missing_allowed(frames: usize) -> usize {
+    frames / 10
 }
 
 fn read_frame_time(text: &str) -> Result<f64, String> {
@@ -954,32 +1006,4 @@ fn read_frame_line(line: &str, n: usize, frame: usize, num_channels: usize, moti
         return Err((n, format!("frame {frame} has {count} values, the HIERARCHY has {num_channels} channels")));
     }
     Ok(())
-}
-
-/// What follows the declared frames. One more frame line is a common off-by-one (warned, dropped);
-/// more is an error. The first line that is not a frame line (a Second Life key list, notes) and
-/// everything after it is ignored, with a warning.
-fn read_after_last_frame(lines: &mut Lines<'_>, frames: usize, warnings: &mut Vec<String>) -> Result<(), Refusal> {
-    let mut extra_frame_lines = 0;
-    let mut last_extra = 0;
-    for (n, line) in lines.by_ref() {
-        let Some(first) = line.split_ascii_whitespace().next() else {
-            continue;
-        };
-        if first.starts_with(|c: char| c.is_ascii_digit() || matches!(c, '-' | '+' | '.')) {
-            extra_frame_lines += 1;
-            last_extra = n;
-            continue;
-        }
-        warnings.push(format!("line {n}: ignoring the text after the last frame, from {}", quote(line.trim())));
-        break;
-    }
-    match extra_frame_lines {
-        0 => Ok(()),
-        1 => {
-            warnings.push(format!("line {last_extra}: one more frame line than 'Frames: {frames}' says; using {frames}"));
-            Ok(())
-        }
-        extra => Err((last_extra, format!("'Frames: {frames}' but {} frame lines follow", frames + extra))),
-    }
 }

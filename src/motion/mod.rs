@@ -10,3 +10,4 @@ pub mod metrics;
 pub mod pose;
 pub mod retarget;
 pub mod skeleton;
+mod structure;

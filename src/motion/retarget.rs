@@ -138,7 +138,7 @@ fn lowest_foot_point(bvh: &Bvh, map: &JointMap, w: &PoseWorld, up: Vec3) -> f64 
 }
 
 /// Human leg (hip joint to ankle) is ~82 cm on the canonical body.
-fn canonical_leg_length() -> f64 {
+pub(crate) fn canonical_leg_length() -> f64 {
     let s = skeleton::index_of("lShin").unwrap();
     let f = skeleton::index_of("lFoot").unwrap();
     norm(CANONICAL[s].offset) + norm(CANONICAL[f].offset)
@@ -578,7 +578,7 @@ fn foot_tip(bvh: &Bvh, bw: &PoseWorld, foot: usize) -> Option<Vec3> {
 }
 
 /// Centimetres per unit from leg length (hip joint to ankle, 70-100 cm for adults).
-fn guess_cm_per_unit(leg_units: f64) -> f64 {
+pub(crate) fn guess_cm_per_unit(leg_units: f64) -> f64 {
     const CANDIDATES: [f64; 5] = [1.0, 100.0, 2.54, 5.644, 10.0];
     let target = canonical_leg_length();
     *CANDIDATES.iter().min_by(|a, b| ((leg_units * **a) / target).ln().abs().total_cmp(&((leg_units * **b) / target).ln().abs())).unwrap()

@@ -308,6 +308,8 @@ pub struct UnknownRig {
     pub matched: Vec<(String, String)>,
     /// File joints matched to nothing, those sitting where a missing joint would first.
     pub unmatched: Vec<String>,
+    /// Why the skeleton's structure did not settle it either (None: not tried, names only).
+    pub structure: Option<String>,
 }
 
 /// How many unmatched file joints a refusal lists.
@@ -330,6 +332,9 @@ impl std::fmt::Display for UnknownRig {
                 write!(f, " and {} more", self.unmatched.len() - shown.len())?;
             }
         }
+        if let Some(why) = &self.structure {
+            write!(f, "; not read by its structure either: {why}")?;
+        }
         write!(f, "; map names with a [rig] map table in the sidecar")
     }
 }
@@ -346,10 +351,41 @@ pub fn map_joints(names: &[String], user_map: &BTreeMap<String, String>, file: &
 /// Maps a file's joints onto the canonical body by name and hierarchy: a joint must sit below the
 /// joint playing its canonical parent, and among equal matches the reading whose branch points
 /// (hips, chest) are the file's own wins.
+///
+/// A file no convention reads is then read by its structure (`src/motion/structure.rs`: where the
+/// legs and arms branch off, chain lengths, symmetry), under the convention name
+/// [`STRUCTURE_CONVENTION`]; the sidecar's map still wins. Files a convention reads map exactly as
+/// they did before the structural reading existed.
 pub fn map_bvh(bvh: &Bvh, user_map: &BTreeMap<String, String>, file: &str) -> Result<JointMap, UnknownRig> {
     let parents: Vec<Option<usize>> = bvh.joints.iter().map(|j| j.parent).collect();
-    map_skeleton(&bvh.joint_names(), Some(&parents), user_map, file)
+    let names = bvh.joint_names();
+    let unknown = match map_skeleton(&names, Some(&parents), user_map, file) {
+        Ok(map) => return Ok(map),
+        Err(unknown) => unknown,
+    };
+    match crate::motion::structure::map_by_structure(bvh) {
+        Ok(mut source) => {
+            let data = RigData::get();
+            for (user, canonical) in user_map {
+                let Some(c) = index_of(canonical) else { continue };
+                let key = name_keys(user, &data.prefixes).into_iter().next();
+                let s = names
+                    .iter()
+                    .position(|n| n == user)
+                    .or_else(|| key.and_then(|k| names.iter().position(|n| name_keys(n, &data.prefixes).first() == Some(&k))));
+                if let Some(s) = s {
+                    source.iter_mut().filter(|x| **x == Some(s)).for_each(|x| *x = None);
+                    source[c] = Some(s);
+                }
+            }
+            Ok(JointMap { convention: STRUCTURE_CONVENTION.to_string(), source })
+        }
+        Err(reason) => Err(UnknownRig { structure: Some(reason), ..unknown }),
+    }
 }
+
+/// The convention name of a mapping read from the skeleton's structure rather than its names.
+pub const STRUCTURE_CONVENTION: &str = "structure";
 
 /// Rank of a candidate read through another convention's names (below any of the convention's own).
 const FOREIGN_RANK: u32 = 100;
@@ -636,7 +672,14 @@ fn map_skeleton(
         return Ok(JointMap { convention, source });
     }
     let matched = CANONICAL.iter().zip(source.iter()).filter_map(|(c, s)| s.map(|s| (c.name.to_string(), names[s].clone()))).collect();
-    Err(UnknownRig { file: file.to_string(), convention, missing, matched, unmatched: unmatched_joints(names, parents, &source) })
+    Err(UnknownRig {
+        file: file.to_string(),
+        convention,
+        missing,
+        matched,
+        unmatched: unmatched_joints(names, parents, &source),
+        structure: None,
+    })
 }
 
 /// File joints no canonical joint was matched to. With a hierarchy, those sitting where a missing

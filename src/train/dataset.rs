@@ -1,4 +1,5 @@
-//! Mocap folders -> training windows on the canonical body: manifest, split by take, cache, batches.
+//! Mocap folders -> training windows on the canonical body: manifest, the train / validation /
+//! test split (held out by performer and session, `data/mocap.toml`), cache, batches.
 //!
 //! Every BVH under the data folder goes through the same path a user's file does (rig mapping in
 //! [`crate::motion::retarget`]), with the manifest's per-folder facts (true frame rate, bind pose, frames
@@ -36,11 +37,15 @@ const STD_FLOOR: f32 = 0.02;
 /// Bump when the cached content's meaning changes.
 const CACHE_VERSION: u32 = 4;
 
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, Default, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Manifest {
+    /// Takes reported and never tuned on: paths or `*` patterns ([`Manifest::split_of`]).
     #[serde(default)]
     pub test: Vec<String>,
+    /// Takes every default, weight and schedule is chosen on.
+    #[serde(default)]
+    pub validation: Vec<String>,
     #[serde(default)]
     pub folder: Vec<FolderEntry>,
 }
@@ -104,6 +109,20 @@ impl Manifest {
         }
         s
     }
+    /// The split of a file: its take's (partners follow the first listed take). `test` wins over
+    /// `validation`; a file in neither trains.
+    pub fn split_of(&self, rel: &str) -> Split {
+        let take = self.take_of(rel);
+        let listed = |list: &[String]| list.iter().any(|p| glob_match(p, &take) || glob_match(p, rel));
+        if listed(&self.test) {
+            Split::Test
+        } else if listed(&self.validation) {
+            Split::Validation
+        } else {
+            Split::Train
+        }
+    }
+
     /// The take a file belongs to (partners share one).
     pub fn take_of(&self, rel: &str) -> String {
         let s = self.settings_for(rel);
@@ -118,6 +137,22 @@ impl Manifest {
         }
         rel.to_string()
     }
+}
+
+/// `pattern` against `text`, where `*` matches any run of characters (none included).
+pub fn glob_match(pattern: &str, text: &str) -> bool {
+    let mut parts = pattern.split('*');
+    let first = parts.next().unwrap_or("");
+    let Some(mut rest) = text.strip_prefix(first) else { return false };
+    let parts: Vec<&str> = parts.collect();
+    let Some((last, middle)) = parts.split_last() else { return rest.is_empty() };
+    for part in middle {
+        match rest.find(part) {
+            Some(i) => rest = &rest[i + part.len()..],
+            None => return false,
+        }
+    }
+    rest.len() >= last.len() && rest.ends_with(last)
 }
 
 #[derive(Debug, Clone, Default)]
@@ -138,7 +173,9 @@ pub struct Take {
     pub id: String,
     /// Take group (partners share it); the split is made on it.
     pub group: String,
-    pub test: bool,
+    /// Assigned from the manifest after loading (not cached), so a new split needs no reload.
+    #[serde(skip)]
+    pub split: Split,
     pub frames: usize,
     #[serde(skip)]
     pub features: Vec<f32>,
@@ -220,6 +257,7 @@ pub struct MocapDataset {
     pub takes: Vec<Take>,
     /// (take, start frame, valid frames)
     pub train_windows: Vec<(usize, usize, usize)>,
+    pub validation_windows: Vec<(usize, usize, usize)>,
     pub test_windows: Vec<(usize, usize, usize)>,
     pub normalizer: Normalizer,
     /// Share of training keys posed partially ([`random_key_condition`]), in [0, 1]; 0 until a
@@ -230,10 +268,11 @@ pub struct MocapDataset {
     pub posed_channels: bool,
 }
 
-fn cache_key(data_dir: &Path, files: &[PathBuf], manifest_text: &str) -> u64 {
+/// The cache depends on the files and the manifest's folder facts, not on the split.
+fn cache_key(data_dir: &Path, files: &[PathBuf], manifest: &Manifest) -> u64 {
     let mut h = std::collections::hash_map::DefaultHasher::new();
     CACHE_VERSION.hash(&mut h);
-    manifest_text.hash(&mut h);
+    format!("{:?}", manifest.folder).hash(&mut h);
     data_dir.hash(&mut h);
     for f in files {
         f.hash(&mut h);
@@ -264,15 +303,14 @@ impl MocapDataset {
 
     /// As [`MocapDataset::load`], reporting files loaded to `progress`.
     pub fn load_with_progress(data_dir: &Path, cache_dir: &Path, progress: &mut dyn Progress) -> Result<MocapDataset> {
-        let manifest_text = include_str!("../../data/mocap.toml");
         let manifest = Manifest::builtin();
         if !data_dir.is_dir() {
             bail!("data folder {} does not exist (set --data or UNBLOCK_MOCAP)", data_dir.display());
         }
         let files = find_bvh_files(data_dir)?;
-        let key = cache_key(data_dir, &files, manifest_text);
+        let key = cache_key(data_dir, &files, &manifest);
         let cache_file = cache_dir.join(format!("dataset-{key:016x}.bin"));
-        let takes = match read_cache(&cache_file) {
+        let mut takes = match read_cache(&cache_file) {
             Some(t) => {
                 progress.message(&format!("read cache {}", cache_file.display()));
                 t
@@ -283,22 +321,25 @@ impl MocapDataset {
                 takes
             }
         };
+        for t in &mut takes {
+            t.split = manifest.split_of(&t.id);
+        }
         Ok(MocapDataset::from_takes(takes))
     }
 
     pub fn from_takes(takes: Vec<Take>) -> MocapDataset {
-        let mut train_windows = Vec::new();
-        let mut test_windows = Vec::new();
+        let (mut train_windows, mut validation_windows, mut test_windows) = (Vec::new(), Vec::new(), Vec::new());
         for (i, t) in takes.iter().enumerate() {
-            if t.test {
-                test_windows.extend(windows_of(i, t.frames, TEST_STRIDE));
-            } else {
-                train_windows.extend(windows_of(i, t.frames, TRAIN_STRIDE));
+            match t.split {
+                Split::Train => train_windows.extend(windows_of(i, t.frames, TRAIN_STRIDE)),
+                Split::Validation => validation_windows.extend(windows_of(i, t.frames, TEST_STRIDE)),
+                Split::Test => test_windows.extend(windows_of(i, t.frames, TEST_STRIDE)),
             }
         }
         let mut ds = MocapDataset {
             takes,
             train_windows,
+            validation_windows,
             test_windows,
             normalizer: Normalizer { mean: vec![0.0; FEATURE_DIM], std: vec![1.0; FEATURE_DIM] },
             partial_keys: 0.0,
@@ -342,15 +383,29 @@ impl MocapDataset {
         (w, mask)
     }
 
+    /// The windows of one split: training windows every 0.25 s, held-out ones every 1.5 s.
+    pub fn windows(&self, split: Split) -> &[(usize, usize, usize)] {
+        match split {
+            Split::Train => &self.train_windows,
+            Split::Validation => &self.validation_windows,
+            Split::Test => &self.test_windows,
+        }
+    }
+
     /// Clip count and minutes per split.
     pub fn summary(&self) -> String {
         let mut s = String::new();
-        for (name, test) in [("train", false), ("test", true)] {
-            let takes: Vec<&Take> = self.takes.iter().filter(|t| t.test == test).collect();
+        for split in Split::ALL {
+            let takes: Vec<&Take> = self.takes.iter().filter(|t| t.split == split).collect();
             let groups: std::collections::BTreeSet<&str> = takes.iter().map(|t| t.group.as_str()).collect();
             let minutes: f64 = takes.iter().map(|t| t.seconds()).sum::<f64>() / 60.0;
-            let windows = if test { self.test_windows.len() } else { self.train_windows.len() };
-            s.push_str(&format!("{name:5}: {} clips ({} takes), {minutes:.1} min, {windows} windows\n", takes.len(), groups.len()));
+            let windows = self.windows(split).len();
+            s.push_str(&format!(
+                "{:10}: {} clips ({} takes), {minutes:.1} min, {windows} windows\n",
+                split.name(),
+                takes.len(),
+                groups.len()
+            ));
         }
         s
     }
@@ -433,10 +488,7 @@ impl BatchSource for MocapDataset {
         }
     }
     fn sample(&self, rng: &mut ChaCha8Rng, batch: usize, split: Split) -> Batch {
-        let windows = match split {
-            Split::Train => &self.train_windows,
-            Split::Test => &self.test_windows,
-        };
+        let windows = self.windows(split);
         let mut x0 = Vec::with_capacity(batch * WINDOW * FEATURE_DIM);
         let mut cond = Vec::with_capacity(batch * WINDOW * FEATURE_DIM);
         let mut posed = Vec::with_capacity(batch * WINDOW * self.posed_dim());
@@ -462,7 +514,6 @@ impl BatchSource for MocapDataset {
 
 fn load_all(data_dir: &Path, files: &[PathBuf], manifest: &Manifest, progress: &mut dyn Progress) -> Result<Vec<Take>> {
     let rels: Vec<String> = files.iter().map(|f| f.strip_prefix(data_dir).unwrap_or(f).to_string_lossy().replace('\\', "/")).collect();
-    let test_groups: std::collections::BTreeSet<String> = manifest.test.iter().map(|t| manifest.take_of(t)).collect();
     let threads = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1).min(4);
     let chunks: Vec<Vec<String>> = (0..threads).map(|i| rels.iter().skip(i).step_by(threads).cloned().collect()).collect();
     let loaded_count = std::sync::atomic::AtomicUsize::new(0);
@@ -500,7 +551,7 @@ fn load_all(data_dir: &Path, files: &[PathBuf], manifest: &Manifest, progress: &
         .into_iter()
         .map(|(id, features)| {
             let group = manifest.take_of(&id);
-            Take { test: test_groups.contains(&group), group, frames: features.len() / FEATURE_DIM, id, features }
+            Take { split: manifest.split_of(&id), group, frames: features.len() / FEATURE_DIM, id, features }
         })
         .collect())
 }

@@ -10,11 +10,33 @@
 //! checkpoint holds weights, moments, step and log accumulators, so a run killed and
 //! resumed produces the same weights and losses as one that never stopped.
 
-/// Which part of the data a batch is drawn from.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+/// Which part of the data a take belongs to and a batch is drawn from: training, validation
+/// (held-out losses during training, and every choice of default), test (reported only).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, PartialOrd, Ord, serde::Serialize, serde::Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "lowercase")]
 pub enum Split {
+    #[default]
     Train,
+    Validation,
     Test,
+}
+
+impl Split {
+    pub const ALL: [Split; 3] = [Split::Train, Split::Validation, Split::Test];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Split::Train => "train",
+            Split::Validation => "validation",
+            Split::Test => "test",
+        }
+    }
+}
+
+impl std::fmt::Display for Split {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
 }
 
 /// One batch of training windows, flat row-major buffers.
@@ -577,7 +599,7 @@ pub fn step_rng(seed: u64, step: usize) -> ChaCha8Rng {
     ChaCha8Rng::seed_from_u64(mix64(seed ^ mix64(step as u64)))
 }
 
-/// Fixed rng for evaluation so test losses are comparable across steps and sessions.
+/// Fixed rng for evaluation so held-out (validation) losses are comparable across steps and sessions.
 fn eval_rng(seed: u64) -> ChaCha8Rng {
     ChaCha8Rng::seed_from_u64(mix64(seed ^ 0x7E57_7E57_7E57_7E57))
 }
@@ -586,7 +608,7 @@ fn evaluate(model: &Denoiser, source: &dyn BatchSource, opts: &TrainOptions, sch
     let mut rng = eval_rng(opts.seed);
     let (mut total, weights) = (0.0, LossWeights::of(opts, sched));
     for _ in 0..opts.eval_batches {
-        let batch = source.sample(&mut rng, opts.batch_size, Split::Test);
+        let batch = source.sample(&mut rng, opts.batch_size, Split::Validation);
         let p = prepare(&batch, source.window_len(), source.feature_dim(), sched, opts.cond_drop, &mut rng)?;
         total += loss_of(model, &p, weights)?.to_scalar::<f32>()? as f64;
     }
@@ -883,7 +905,7 @@ fn draw_loss(png: &Path, train: &[(f64, f64)], test: &[(f64, f64)], text: bool) 
     }
     let test_series = chart.draw_series(LineSeries::new(test.iter().copied(), RED.stroke_width(2))).map_err(|e| anyhow::anyhow!("{e}"))?;
     if text {
-        test_series.label("test").legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], RED));
+        test_series.label("validation").legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], RED));
         chart.configure_series_labels().background_style(WHITE.mix(0.8)).border_style(BLACK).draw().map_err(|e| anyhow::anyhow!("{e}"))?;
     }
     root.present().map_err(|e| anyhow::anyhow!("{e}"))?;

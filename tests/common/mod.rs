@@ -85,13 +85,19 @@ Frame Time: 0.0333333
 1 90 0 2 0 0 7 8 9
 ";
 
-/// A tiny freshly initialised model (identity normalisation) saved in a temp dir.
+/// Normalisation std of the tiny test models. A fresh model's residual is noise of about one
+/// normalised unit: at std 1 that is a metre of root height, which the output's placement check
+/// rightly refuses; at 5 cm (and 0.05 in 6D, a few degrees) the output stays near its condition
+/// and the tests see the pipeline's behaviour rather than that refusal.
+pub const TINY_MODEL_STD: f32 = 0.05;
+
+/// A tiny freshly initialised model (normalisation: mean 0, std [`TINY_MODEL_STD`]) saved in a temp dir.
 pub fn tiny_model() -> tempfile::TempDir {
     use unblock::model::{Denoiser, ModelConfig};
     let dir = tempfile::tempdir().unwrap();
     let (mut m, _) = Denoiser::fresh(&ModelConfig::tiny(unblock::motion::features::FEATURE_DIM, 60), 0).unwrap();
     m.meta.norm_mean = vec![0.0; unblock::motion::features::FEATURE_DIM];
-    m.meta.norm_std = vec![1.0; unblock::motion::features::FEATURE_DIM];
+    m.meta.norm_std = vec![TINY_MODEL_STD; unblock::motion::features::FEATURE_DIM];
     m.save(dir.path()).unwrap();
     dir
 }

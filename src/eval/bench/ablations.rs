@@ -124,7 +124,7 @@ fn ablation_configs(base: &SamplerConfig, prior: &Prior) -> Vec<AblationConfig> 
 pub fn run_ablations(opts: &BenchOptions, clips: usize) -> Result<AblationReport> {
     let prior = Prior::load(&opts.model_dir)?;
     let encoder = load_encoder(&opts.encoder_dir)?;
-    let set = real_clips(opts.data.as_deref(), &opts.cache, clips, opts.seed)?;
+    let set = real_clips(opts.data.as_deref(), opts.split, &opts.cache, clips, opts.seed)?;
     let mut report = run_ablations_with(opts, &prior, &encoder, &set.windows())?;
     report.warnings = set.warnings;
     write_report(opts, &report)?;

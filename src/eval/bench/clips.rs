@@ -15,6 +15,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::motion::features::{FEATURE_DIM, MODEL_FPS, WINDOW};
 use crate::train::dataset::{self, Manifest, MocapDataset};
+use crate::train::Split;
 
 /// Stride of the windows cut from a folder given with `--data` (1.5 s, as the test split's).
 pub const CLIP_STRIDE: usize = 30;
@@ -122,15 +123,14 @@ pub(crate) fn pick<T: Clone>(items: &[T], n: usize, seed: u64) -> Vec<T> {
 
 /// Full windows of one split of the project dataset (no mirror, no yaw), `n` of them picked with
 /// `seed`, with their take ids.
-pub fn split_clips(ds: &MocapDataset, test: bool, n: usize, seed: u64) -> Vec<Clip> {
-    let list = if test { &ds.test_windows } else { &ds.train_windows };
-    let full: Vec<(usize, usize, usize)> = list.iter().copied().filter(|w| w.2 == WINDOW).collect();
+pub fn split_clips(ds: &MocapDataset, split: Split, n: usize, seed: u64) -> Vec<Clip> {
+    let full: Vec<(usize, usize, usize)> = ds.windows(split).iter().copied().filter(|w| w.2 == WINDOW).collect();
     pick(&full, n, seed).into_iter().map(|(t, s, v)| Clip::new(ds.window(t, s, v, false, 0.0).0, ds.takes[t].id.clone())).collect()
 }
 
 /// As [`split_clips`], the windows only.
-pub fn split_windows(ds: &MocapDataset, test: bool, n: usize, seed: u64) -> Vec<Vec<f32>> {
-    split_clips(ds, test, n, seed).into_iter().map(|c| c.window).collect()
+pub fn split_windows(ds: &MocapDataset, split: Split, n: usize, seed: u64) -> Vec<Vec<f32>> {
+    split_clips(ds, split, n, seed).into_iter().map(|c| c.window).collect()
 }
 
 /// [`WINDOW`]-frame windows every [`CLIP_STRIDE`] frames (plus one ending at the last frame) of
@@ -138,7 +138,7 @@ pub fn split_windows(ds: &MocapDataset, test: bool, n: usize, seed: u64) -> Vec<
 /// (automatic bind pose); root relative to each window's first frame; sources relative to `dir`.
 /// Files that fail to load are skipped with a warning; none at all is an error.
 pub fn folder_clips(dir: &Path) -> Result<ClipSet> {
-    let manifest = Manifest { test: Vec::new(), folder: Vec::new() };
+    let manifest = Manifest::default();
     let mut bind_cache = std::collections::BTreeMap::new();
     let mut out = ClipSet::default();
     let files = dataset::find_bvh_files(dir)?;
@@ -194,15 +194,15 @@ pub(crate) fn short_pick_warning(got: usize, asked: usize) -> Option<String> {
 }
 
 /// `n` real held-out 3 s windows (raw features, [`WINDOW`] frames), picked reproducibly with
-/// `seed`. `None`: the project's test split (`$UNBLOCK_MOCAP` or `../shared/mocap`, cached in
+/// `seed`. `None`: the project's `split` (`$UNBLOCK_MOCAP` or `../shared/mocap`, cached in
 /// `cache`), full windows only, no mirror or yaw. `Some(dir)`: windows of any BVH folder
 /// ([`folder_clips`]). Fewer than `n` when fewer exist (with a warning).
-pub fn real_clips(data: Option<&Path>, cache: &Path, n: usize, seed: u64) -> Result<ClipSet> {
+pub fn real_clips(data: Option<&Path>, split: Split, cache: &Path, n: usize, seed: u64) -> Result<ClipSet> {
     let mut set = match data {
         None => {
             let dir = dataset::default_mocap_dir();
             let ds = MocapDataset::load(&dir, cache).with_context(|| format!("loading {}", dir.display()))?;
-            ClipSet { clips: split_clips(&ds, true, n, seed), warnings: Vec::new() }
+            ClipSet { clips: split_clips(&ds, split, n, seed), warnings: Vec::new() }
         }
         Some(dir) => {
             let all = folder_clips(dir)?;

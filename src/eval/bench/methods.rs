@@ -61,13 +61,13 @@ pub fn select_methods(all: Vec<BenchMethod>, filter: Option<&[String]>) -> Resul
         if all.iter().any(|(l, m, _)| norm(l) == *w || m.name() == w) || extra.iter().any(|(l, _, _)| l == w) {
             continue;
         }
-        match refine_row(w) {
+        match refine_row(w).or_else(|| (w == PRIOR_LABEL).then(prior_row)) {
             Some(row) => extra.push(row),
             None => {
                 let labels: Vec<&str> = all.iter().map(|(l, _, _)| l.as_str()).collect();
                 bail!(
                     "no benchmark method {w:?}; choose from: {} (or a method name, or a refine row at other \
-                     tolerances: \"refine c=C\", \"refine posed=P unposed=U\", \"refine-running ...\")",
+                     tolerances: \"refine c=C\", \"refine posed=P unposed=U\", \"refine-running ...\"; or \"prior\", U alone)",
                     labels.join(", ")
                 );
             }
@@ -79,6 +79,13 @@ pub fn select_methods(all: Vec<BenchMethod>, filter: Option<&[String]>) -> Resul
         bail!("the method filter selects no method");
     }
     Ok(out)
+}
+
+/// The row of U's own samples, no keys at all: refinement can only be as real as U's proposals.
+pub const PRIOR_LABEL: &str = "prior";
+
+fn prior_row() -> BenchMethod {
+    (PRIOR_LABEL.to_string(), MethodParams::Prior, KeyTolerance::Uniform(0.0))
 }
 
 /// The tolerance of the posed joints of a refine row, from its label; `None` for other rows.

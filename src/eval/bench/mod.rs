@@ -21,10 +21,12 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 use crate::model::refine::SamplerConfig;
+use crate::train::Split;
 
 mod ablations;
 mod cases;
 mod clips;
+mod compare;
 mod evaluate;
 mod interpolate;
 mod methods;
@@ -40,6 +42,7 @@ pub use cases::{
     case_rng, make_cases, synthetic_case, write_case, Case, CaseKey, KeyTolerance, MAX_KEYS, MAX_KEY_SHIFT, MIN_KEYS, MIN_KEY_GAP, REST_6D,
 };
 pub use clips::{folder_clips, real_clips, split_clips, split_windows, Clip, ClipGroup, ClipSet, CLIP_STRIDE};
+pub use compare::{Comparison, Distance, COMPARED_WITH, COMPARE_REPS};
 pub use evaluate::{embed_windows, EvalConfig, Generator, FID_BOOTSTRAP_REPS};
 pub use interpolate::{euler_filter, euler_filter_frames, interpolate_channels, interpolated_window, Interpolation};
 pub use methods::{defaults_label, posed_tolerance_of, select_methods, table_methods, BenchMethod, SOFTMASK_WIDTH_FRAMES};
@@ -83,8 +86,11 @@ impl std::fmt::Debug for BenchProgress {
 /// What a benchmark run ([`run_bench`], [`run_ablations`], [`run_probe`]) does.
 #[derive(Clone, Debug)]
 pub struct BenchOptions {
-    /// A BVH folder to take the clips from; `None`: the project's test split.
+    /// A BVH folder to take the clips from; `None`: the project's `split`.
     pub data: Option<PathBuf>,
+    /// The project's split the clips come from when `data` is `None`: validation to choose,
+    /// test to report.
+    pub split: Split,
     /// Dataset cache folder.
     pub cache: PathBuf,
     pub clips: usize,
@@ -106,6 +112,7 @@ impl Default for BenchOptions {
     fn default() -> Self {
         BenchOptions {
             data: None,
+            split: Split::Test,
             cache: PathBuf::from(".cache"),
             clips: 100,
             methods: None,
@@ -125,7 +132,7 @@ impl BenchOptions {
     pub(crate) fn data_label(&self) -> String {
         match &self.data {
             Some(d) => d.display().to_string(),
-            None => "test split".to_string(),
+            None => format!("{} split", self.split),
         }
     }
 }

@@ -222,7 +222,7 @@ pub fn denoiser_probe_with(
 /// `STEM.md` / `STEM.json`.
 pub fn run_probe(opts: &BenchOptions, probe: &ProbeOptions) -> Result<ProbeReport> {
     let prior = Prior::load(&opts.model_dir)?;
-    let set = real_clips(opts.data.as_deref(), &opts.cache, probe.windows, opts.seed)?;
+    let set = real_clips(opts.data.as_deref(), opts.split, &opts.cache, probe.windows, opts.seed)?;
     let mut report = denoiser_probe(&prior, &set.windows(), probe, opts.seed, &opts.progress)?;
     report.data = opts.data_label();
     report.warnings = set.warnings;

@@ -155,7 +155,7 @@ pub fn speed_markdown(model_dir: &Path, cache: &Path, data: Option<&Path>, clean
     let threads = single.train_threads;
     let peak1 = matmul_gflops(512, 9, 1)?;
     let peak_all = matmul_gflops(512, 9, threads)?;
-    let clips = real_clips(data, cache, 1, 0)?;
+    let clips = real_clips(data, crate::train::Split::Test, cache, 1, 0)?;
     let case = make_cases(&clips.windows(), 0).remove(0);
     let dir = std::env::temp_dir().join(format!("unblock-speed-{}", std::process::id()));
     let shot = write_case(&case, &dir, "speed_case", KeyTolerance::DETAIL_DEFAULTS, Some(0))?;

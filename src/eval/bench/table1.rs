@@ -17,6 +17,7 @@ use serde::{Deserialize, Serialize};
 
 use super::cases::{make_cases, write_case, KeyTolerance, MAX_KEYS, MAX_KEY_SHIFT, MIN_KEYS, MIN_KEY_GAP};
 use super::clips::{folder_clips, pick, short_pick_warning, split_clips, Clip, ClipGroup};
+use super::compare::{comparisons_markdown, Comparison, Pools, COMPARED_WITH};
 use super::evaluate::{
     check_inputs, embed_windows, evaluate, mean_scores, par_map, pose_speed_fd, summarize, EvalConfig, Generator, RealSet, RowRun,
     FID_BOOTSTRAP_REPS,
@@ -32,6 +33,7 @@ use crate::model::Prior;
 use crate::motion::features::{self, MODEL_FPS, WINDOW};
 use crate::motion::metrics;
 use crate::train::dataset::MocapDataset;
+use crate::train::Split;
 
 /// One row of Table 1 (means over clips; FID and pose-speed FD over the set).
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
@@ -68,6 +70,11 @@ pub struct BenchRow {
     /// real windows' (no learned encoder).
     #[serde(default)]
     pub pose_speed_fd: f64,
+    /// 95 % bootstrap interval of `pose_speed_fd` (clips and real windows resampled together).
+    #[serde(default)]
+    pub pose_speed_fd_lo: f64,
+    #[serde(default)]
+    pub pose_speed_fd_hi: f64,
     /// Mean wall time of making one clip (one worker).
     pub seconds_per_clip: f64,
 }
@@ -129,6 +136,10 @@ pub struct BenchReport {
     /// The same table over each content group that holds some but not all of the clips.
     #[serde(default)]
     pub groups: Vec<GroupTable>,
+    /// `unblock detail`'s defaults row against no-tolerance and the spline, over every clip and
+    /// each group, with paired bootstrap intervals ([`compare`]).
+    #[serde(default)]
+    pub comparisons: Vec<Comparison>,
     /// What the user should know: files skipped, fewer clips than asked for, no FID floor.
     #[serde(default)]
     pub warnings: Vec<String>,
@@ -154,7 +165,7 @@ pub fn run_bench(opts: &BenchOptions) -> Result<BenchReport> {
     let (clips, ds) = match &opts.data {
         None => {
             let ds = loaded?;
-            (split_clips(&ds, true, opts.clips, opts.seed), Some(ds))
+            (split_clips(&ds, opts.split, opts.clips, opts.seed), Some(ds))
         }
         Some(dir) => {
             let ds = match loaded {
@@ -173,7 +184,7 @@ pub fn run_bench(opts: &BenchOptions) -> Result<BenchReport> {
         bail!("no real clips of {WINDOW} frames found");
     }
     warnings.extend(short_pick_warning(clips.len(), opts.clips));
-    let train = ds.map(|ds| split_clips(&ds, false, clips.len(), opts.seed ^ 0x7EA1)).unwrap_or_default();
+    let train = ds.map(|ds| split_clips(&ds, Split::Train, clips.len(), opts.seed ^ 0x7EA1)).unwrap_or_default();
     let mut report = table1(opts, &prior, &encoder, &clips, &train)?;
     warnings.append(&mut report.warnings);
     report.warnings = warnings;
@@ -205,19 +216,26 @@ fn table1(opts: &BenchOptions, prior: &Prior, encoder: &MotionEncoder, clips: &[
     let runs = evaluate(prior, encoder, &cases, &configs, opts.seed, opts.threads, &opts.progress)?;
     let real = RealSet::new(encoder, &cases)?;
     let floor = Floor::new(encoder, train)?;
+    let pools = Pools::new(configs.iter().map(|c| c.label.clone()).collect(), &runs, &real, opts.threads);
 
     let all: Vec<usize> = (0..clips.len()).collect();
-    let main = table_of(&configs, &runs, &real, &floor, &all, None, opts.seed, opts.threads);
-    let groups = ClipGroup::ALL
+    let main = table_of(&configs, &runs, &real, &floor, &pools, &all, None, opts.seed, opts.threads);
+    let group_idx: Vec<(ClipGroup, Vec<usize>)> = ClipGroup::ALL
         .iter()
-        .filter_map(|&g| {
-            let idx: Vec<usize> = (0..clips.len()).filter(|&i| clips[i].group() == g).collect();
-            (!idx.is_empty() && idx.len() < clips.len()).then(|| {
-                let t = table_of(&configs, &runs, &real, &floor, &idx, Some(g), opts.seed, opts.threads);
-                GroupTable { group: g, clips: idx.len(), rows: t.rows, interpolated: t.interpolated, reference: t.reference }
-            })
+        .map(|&g| (g, (0..clips.len()).filter(|&i| clips[i].group() == g).collect::<Vec<usize>>()))
+        .filter(|(_, idx)| !idx.is_empty() && idx.len() < clips.len())
+        .collect();
+    let groups = group_idx
+        .iter()
+        .map(|(g, idx)| {
+            let t = table_of(&configs, &runs, &real, &floor, &pools, idx, Some(*g), opts.seed, opts.threads);
+            GroupTable { group: *g, clips: idx.len(), rows: t.rows, interpolated: t.interpolated, reference: t.reference }
         })
         .collect();
+    let sets: Vec<(Option<ClipGroup>, &[usize])> =
+        std::iter::once((None, all.as_slice())).chain(group_idx.iter().map(|(g, idx)| (Some(*g), idx.as_slice()))).collect();
+    let comparisons: Vec<Comparison> =
+        par_map(&sets, opts.threads, |(g, idx)| pools.compare(&defaults_label(), &COMPARED_WITH, idx, *g, opts.seed)).concat();
     let mut warnings = Vec::new();
     if train.is_empty() {
         warnings.push("no training windows: the FID and pose-speed floors are left out".to_string());
@@ -234,6 +252,7 @@ fn table1(opts: &BenchOptions, prior: &Prior, encoder: &MotionEncoder, clips: &[
         interpolated: main.interpolated,
         reference: main.reference,
         groups,
+        comparisons,
         warnings,
         markdown: String::new(),
     };
@@ -285,6 +304,7 @@ fn table_of(
     runs: &[RowRun],
     real: &RealSet,
     floor: &Floor,
+    pools: &Pools,
     idx: &[usize],
     group: Option<ClipGroup>,
     seed: u64,
@@ -297,7 +317,8 @@ fn table_of(
     let tasks: Vec<usize> = (0..=runs.len()).collect();
     let mut done = par_map(&tasks, threads, |&k| {
         if k > 0 {
-            return (Some(summarize(&runs[k - 1], real, idx, seed)), nan, f64::NAN);
+            let ps_interval = pools.pose_speed_interval(&configs[k - 1].label, idx, seed);
+            return (Some((summarize(&runs[k - 1], real, idx, seed), ps_interval)), nan, f64::NAN);
         }
         if train.is_empty() {
             return (None, nan, f64::NAN);
@@ -326,7 +347,7 @@ fn table_of(
     };
     let (mut rows, mut interpolated) = (Vec::new(), Vec::new());
     for (c, (s, _, _)) in configs.iter().zip(done) {
-        let s = s.expect("a row's summary");
+        let (s, (ps_lo, ps_hi)) = s.expect("a row's summary");
         let row = BenchRow {
             method: c.label.clone(),
             footskate: s.means.footskate,
@@ -342,6 +363,8 @@ fn table_of(
             joint_speed: s.means.joint_speed,
             joint_speed_ratio: s.means.joint_speed / reference.joint_speed,
             pose_speed_fd: s.pose_speed_fd,
+            pose_speed_fd_lo: ps_lo,
+            pose_speed_fd_hi: ps_hi,
             seconds_per_clip: s.seconds,
         };
         match c.generator {
@@ -373,11 +396,11 @@ impl<'a> View<'a> {
 
 fn table_markdown(v: &View) -> String {
     let mut s = String::new();
-    s.push_str("| Method | FootSkate ↓ | Jitter ↓ | FID ↓ [95% CI] | KE ↓ | KE(all) ↓ | KE L | KE R | KE rot ° | speed ÷ real | PS-FD ↓ | s/clip |\n");
+    s.push_str("| Method | FootSkate ↓ | Jitter ↓ | FID ↓ [95% CI] | KE ↓ | KE(all) ↓ | KE L | KE R | KE rot ° | speed ÷ real | PS-FD ↓ [95% CI] | s/clip |\n");
     s.push_str("|---|---|---|---|---|---|---|---|---|---|---|---|\n");
     for (row, note) in v.rows.iter().map(|r| (r, "")).chain(v.interpolated.iter().map(|r| (r, " (keys, no model)"))) {
         s.push_str(&format!(
-            "| {}{note} | {} | {} | {} [{}, {}] | {} | {} | {} | {} | {} | {} | {} | {} |\n",
+            "| {}{note} | {} | {} | {} [{}, {}] | {} | {} | {} | {} | {} | {} | {} [{}, {}] | {} |\n",
             row.method,
             sig3(row.footskate),
             sig3(row.jitter),
@@ -391,6 +414,8 @@ fn table_markdown(v: &View) -> String {
             sig3(row.ke_rot),
             sig3(row.joint_speed_ratio),
             sig3(row.pose_speed_fd),
+            sig3(row.pose_speed_fd_lo),
+            sig3(row.pose_speed_fd_hi),
             sig3(row.seconds_per_clip)
         ));
     }
@@ -436,7 +461,7 @@ pub fn markdown(r: &BenchReport) -> String {
 
 /// Everything `STEM.md` holds: [`markdown`], [`ratios`] and [`targets`].
 pub fn report_markdown(r: &BenchReport) -> String {
-    format!("{}\n{}\n{}", markdown(r), ratios(r), targets(r))
+    format!("{}\n{}\n{}\n{}", markdown(r), comparisons_markdown(&r.comparisons), ratios(r), targets(r))
 }
 
 fn row<'a>(r: &'a BenchReport, label: &str) -> Option<&'a BenchRow> {
