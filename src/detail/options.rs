@@ -54,7 +54,7 @@ pub struct CleanupRequest {
     #[arg(long)]
     #[serde(default)]
     pub root_path_hz: Option<f64>,
-    /// Low-pass cut-off of the joint rotations in Hz (0: as sampled; default 6).
+    /// Low-pass cut-off of the joint rotations in Hz (0: as sampled; default 4).
     #[arg(long)]
     #[serde(default)]
     pub rotation_hz: Option<f64>,
@@ -78,7 +78,7 @@ pub struct CleanupRequest {
     #[serde(default)]
     pub key_soften_hz: Option<f64>,
     /// Factor on the motion the model adds between the keys: 1 leaves it as the model made it,
-    /// more is livelier, less is closer to the keys' interpolation (default 1.5; `detail`
+    /// more is livelier, less is closer to the keys' interpolation (default 0.7; `detail`
     /// takes the sidecar's `[sampler] detail_gain` first; at most 3).
     #[arg(long)]
     #[serde(default)]

@@ -74,7 +74,7 @@ impl Cleanup {
         detail_gain: 1.0,
     };
 
-    /// e.g. "root path 2 Hz, rotations 6 Hz, trunk 4 Hz, keys softened 4 Hz, detail gain 1.5,
+    /// e.g. "root path 2 Hz, rotations 4 Hz, trunk 4 Hz, keys softened 4 Hz, detail gain 0.7,
     /// foot lock on, legs 4 Hz".
     pub fn describe(&self) -> String {
         let stage = |name: &str, hz: Option<f64>, off: &str| hz.map_or(format!("{name} {off}"), |hz| format!("{name} {hz} Hz"));
@@ -116,7 +116,11 @@ pub const ROOT_PATH_HZ: f64 = 2.0;
 /// the foot lock it would undo some of the pinning (6 Hz: FootSkate 0.21 → 0.23), so it runs
 /// before; only the legs are low-passed again after the lock ([`LEG_HZ`]), with a longer ease
 /// to give the pinning back.
-pub const ROTATION_HZ: f64 = 6.0;
+///
+/// On the validation split (issue 26, `bench/val/gain-1*`) with the split-trained model and gain
+/// 1, 4 Hz against 6 Hz gave Jitter 2.12 → 2.06 × real, PS-FD 0.824 → 0.819, FID 28.2 → 28.3:
+/// little, but the jitter target is the one most missed, so 4 Hz.
+pub const ROTATION_HZ: f64 = 4.0;
 
 /// Default cut-off of the trunk's low-pass: the root's height and the hips' world rotation.
 /// Every joint's world jerk carries the trunk's, and after the other low-passes the hips' own

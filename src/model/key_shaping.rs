@@ -51,7 +51,12 @@ pub const KEY_SOFTEN_HZ: f64 = 4.0;
 /// target. At unposed 0.3, the default since, it gives 0.911 × real on the 100 clips (Jitter
 /// 119) and 0.927 on all 388 held-out windows (122). The gain scales the residual, not the motion. Dance clips that R already moves at
 /// real speed come out at 1.05 × real, and locomotion at 0.84.
-pub const DETAIL_GAIN: f32 = 1.5;
+///
+/// Chosen again on the validation split (issue 26, `bench/val/`) for the model trained on the
+/// performer-and-session split, which moves at 1.36 × real joint speed at 1.5: 1 gave 1.23 and
+/// 0.7 (with rotations at 4 Hz) 1.15, with PS-FD 0.985 → 0.824 → 0.811 and FID 28.1–28.4
+/// throughout; so 0.7, which damps R's slow residual rather than amplifying it.
+pub const DETAIL_GAIN: f32 = 0.7;
 
 /// The largest detail gain a request or a sidecar may ask for. This is a bound, not a measured
 /// optimum: the bench measured gains up to 2 (README, Results). 3 leaves room to experiment and
