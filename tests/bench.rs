@@ -44,7 +44,7 @@ struct Fixture {
     encoder: MotionEncoder,
 }
 
-/// A tiny fresh denoiser (identity normalisation, a 100-step schedule so DDPM stays cheap) and a
+/// A tiny fresh denoiser (mean 0, std `TINY_MODEL_STD`, a 100-step schedule so DDPM stays cheap) and a
 /// tiny encoder fitted for a few steps on the synthetic takes.
 fn fixture() -> &'static Fixture {
     static CELL: OnceLock<Fixture> = OnceLock::new();
@@ -52,10 +52,10 @@ fn fixture() -> &'static Fixture {
         let ds = dataset();
         let (mut model, _vars) = Denoiser::fresh(&ModelConfig::tiny(FEATURE_DIM, WINDOW), 0).unwrap();
         model.meta.norm_mean = vec![0.0; FEATURE_DIM];
-        model.meta.norm_std = vec![1.0; FEATURE_DIM];
+        model.meta.norm_std = vec![common::TINY_MODEL_STD; FEATURE_DIM];
         model.meta.schedule = ScheduleConfig { timesteps: 100, ..ScheduleConfig::default() };
         let schedule = Schedule::from_config(&model.meta.schedule);
-        let normalizer = Normalizer { mean: vec![0.0; FEATURE_DIM], std: vec![1.0; FEATURE_DIM] };
+        let normalizer = Normalizer { mean: vec![0.0; FEATURE_DIM], std: vec![common::TINY_MODEL_STD; FEATURE_DIM] };
         let prior = Prior { model, schedule, normalizer, source: "tiny-fresh".into() };
         let mut o = EncoderTrainOptions::new(3, 1);
         o.config = EncoderConfig::tiny(FEATURE_DIM, WINDOW);
