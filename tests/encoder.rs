@@ -23,13 +23,18 @@ const TAKES: u64 = 6;
 const FRAMES: usize = 240;
 
 fn dataset() -> MocapDataset {
-    let takes = (0..TAKES)
+    // Takes 0..TAKES-1 train, TAKES-1 is the test take; one more gives the validation loss.
+    let takes = (0..=TAKES)
         .map(|i| {
             let m = synthetic_motion(i, FRAMES);
             Take {
                 id: format!("synthetic/{i:02}.bvh"),
                 group: format!("synthetic/{i:02}.bvh"),
-                split: if i == TAKES - 1 { Split::Test } else { Split::Train },
+                split: match i {
+                    i if i == TAKES - 1 => Split::Test,
+                    i if i == TAKES => Split::Validation,
+                    _ => Split::Train,
+                },
                 frames: FRAMES,
                 features: to_features(&m, Some([0.0, 0.0])).0,
             }
