@@ -449,8 +449,18 @@ pub fn sample_window(
     let out = if sampler.cleanup.foot_lock { lock_feet_in_window(norm, &out, problem.valid, &sampler.cleanup)? } else { out };
     let out = constrain(out)?;
     let mut rows = raw(norm, &out)?;
-    // The shot starts and ends on its (refined) end keys; after the cleanup, so they hold.
-    let pins: Vec<(&ModelKey, &[f32])> = pinned.iter().map(|&k| (&problem.keys[k], refined[k].as_slice())).collect();
+    // The shot starts and ends on its end keys, after the cleanup so they hold: the posed joints
+    // as refined, the root as authored (the refined key's ground-fix lift would raise the hips
+    // off their keyed height; the output's own ground fix bends the knees instead).
+    let targets: Vec<Vec<f32>> = pinned
+        .iter()
+        .map(|&k| {
+            let mut t = refined[k].clone();
+            t[..ROOT_DIMS].copy_from_slice(&problem.keys[k].pose[..ROOT_DIMS]);
+            t
+        })
+        .collect();
+    let pins: Vec<(&ModelKey, &[f32])> = pinned.iter().zip(&targets).map(|(&k, t)| (&problem.keys[k], t.as_slice())).collect();
     pin_end_keys(&mut rows, problem.valid, &pins);
     rows.truncate(problem.valid * FEATURE_DIM);
     for row in rows.chunks_mut(FEATURE_DIM) {
