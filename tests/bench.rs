@@ -524,17 +524,24 @@ fn clips_are_grouped_by_their_source() {
     assert_eq!(serde_json::to_string(&DanceMartial).unwrap(), "\"dance/martial\"");
 }
 
-#[test]
-fn group_tables_split_the_clips_by_source() {
+/// Table 1 of `methods` on `n` fixture test clips, the first ones given `sources` (the rest
+/// keep their synthetic source, "other").
+fn run_on_sources(n: usize, sources: &[&str], methods: Vec<String>) -> BenchReport {
     let fx = fixture();
-    let mut clips = split_clips(&fx.ds, Split::Test, 3, 1);
-    let train = split_clips(&fx.ds, Split::Train, 3, 2);
-    clips[0].source = "cmu-daz-acrnn/salsa/05.bvh".into();
-    clips[1].source = "cmu-mb/16/16_27.bvh".into();
+    let mut clips = split_clips(&fx.ds, Split::Test, n, 1);
+    let train = split_clips(&fx.ds, Split::Train, n, 2);
+    for (clip, source) in clips.iter_mut().zip(sources) {
+        clip.source = source.to_string();
+    }
     let dir = tempfile::tempdir().unwrap();
     let mut opts = options(&dir.path().join("groups"), 2);
-    opts.methods = Some(vec!["no-tolerance".into()]);
-    let r = run_bench_with(&opts, &fx.prior, &fx.encoder, &clips, &train).unwrap();
+    opts.methods = Some(methods);
+    run_bench_with(&opts, &fx.prior, &fx.encoder, &clips, &train).unwrap()
+}
+
+#[test]
+fn group_tables_split_the_clips_by_source() {
+    let r = run_on_sources(3, &["cmu-daz-acrnn/salsa/05.bvh", "cmu-mb/16/16_27.bvh"], vec!["no-tolerance".into()]);
     let groups: Vec<(ClipGroup, usize)> = r.groups.iter().map(|g| (g.group, g.clips)).collect();
     assert_eq!(groups, [(ClipGroup::DanceMartial, 1), (ClipGroup::Locomotion, 1), (ClipGroup::Other, 1)]);
     for g in &r.groups {
@@ -731,15 +738,8 @@ fn smoke_on_the_project_data() {
 
 #[test]
 fn the_defaults_row_is_compared_with_no_tolerance_and_the_spline_per_group() {
-    let fx = fixture();
-    let mut clips = split_clips(&fx.ds, Split::Test, 4, 1);
-    let train = split_clips(&fx.ds, Split::Train, 4, 2);
-    clips[0].source = "cmu-daz-acrnn/salsa/05.bvh".into();
-    clips[1].source = "cmu-daz-acrnn/martial/07.bvh".into();
-    let dir = tempfile::tempdir().unwrap();
-    let mut opts = options(&dir.path().join("compare"), 2);
-    opts.methods = Some(vec![defaults_label(), "no-tolerance".into()]);
-    let r = run_bench_with(&opts, &fx.prior, &fx.encoder, &clips, &train).unwrap();
+    let sources = ["cmu-daz-acrnn/salsa/05.bvh", "cmu-daz-acrnn/martial/07.bvh"];
+    let r = run_on_sources(4, &sources, vec![defaults_label(), "no-tolerance".into()]);
     // Every clip and each group (dance/martial 2, other 2), by both distances, against both rows.
     assert_eq!(r.comparisons.len(), 3 * 2 * COMPARED_WITH.len(), "{:#?}", r.comparisons);
     for c in &r.comparisons {

@@ -8,11 +8,14 @@ and the paired comparisons with no-tolerance and the spline. Reads only what the
 import json
 import sys
 
-DEFAULTS = "refine posed=0.85 unposed=0.3"
+def defaults_label(report):
+    """The row the comparisons are made on (`unblock detail`'s defaults), else the first row."""
+    compared = report.get("comparisons") or []
+    return compared[0]["ours"] if compared else report["rows"][0]["method"]
 
 
-def cells(rows, reference, verdicts):
-    row = next((r for r in rows if r["method"] == DEFAULTS), None)
+def cells(rows, reference, verdicts, label):
+    row = next((r for r in rows if r["method"] == label), None)
     if row is None:
         return None
     jitter = row["jitter"] / reference["jitter"]
@@ -47,7 +50,7 @@ def main(paths):
         sets = [(f"all ({report['clips']})", None, report["rows"], report["reference"])]
         sets += [(f"{g['group']} ({g['clips']})", g["group"], g["rows"], g["reference"]) for g in report["groups"]]
         for label, group, rows, reference in sets:
-            c = cells(rows, reference, verdicts_of(report, group))
+            c = cells(rows, reference, verdicts_of(report, group), defaults_label(report))
             if c:
                 print(f"| {name} | {label} | " + " | ".join(c) + " |")
 

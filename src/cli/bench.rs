@@ -7,7 +7,7 @@ use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
 use anyhow::Result;
-use unblock::detail::CleanupRequest;
+use unblock::detail::{CleanupRequest, DetailRequest};
 use unblock::eval::bench::{self, BenchProgress, ProbeOptions, PROBE_TIMESTEPS};
 use unblock::model::cleanup::Cleanup;
 use unblock::model::method::SamplerKind;
@@ -106,6 +106,10 @@ impl BenchArgs {
 
     /// The `--sampler` family's defaults under the cleanup flags.
     fn sampler(&self) -> Result<SamplerConfig> {
+        // The same ranges `detail` refuses, with its messages.
+        DetailRequest { steps: self.steps, refine_every: self.refine_every, ..DetailRequest::default() }
+            .validate()
+            .map_err(super::detail::flag_error)?;
         let base = SamplerConfig::of_kind(self.sampler);
         let steps = self.steps.unwrap_or(base.steps);
         let refine_every = self.refine_every.unwrap_or(if self.steps.is_some() {
@@ -113,9 +117,6 @@ impl BenchArgs {
         } else {
             base.refine_every
         });
-        if steps == 0 || refine_every == 0 {
-            anyhow::bail!("--steps and --refine-every must be at least 1");
-        }
         let search_frames = self.search_frames.unwrap_or(base.search_frames);
         if !(0..=30).contains(&search_frames) {
             anyhow::bail!("--search-frames must be in 0..=30 (1.5 s), got {search_frames}");

@@ -301,15 +301,18 @@ pub fn end_keys(problem: &WindowProblem) -> Vec<usize> {
 /// Frames over which a pinned end key's correction fades out: 0.5 s at the model rate.
 pub const PIN_EASE_FRAMES: usize = 10;
 
-/// Eases raw rows [frames × FEATURE_DIM] onto each pinned key: at the key's frame the root and
-/// the key's posed joints take the key's values `targets[i]`, and the correction fades to 0 over
-/// [`PIN_EASE_FRAMES`] on either side (a raised cosine), so the motion's own detail is kept.
-/// 6D values are left for the caller to re-orthonormalise.
+/// Eases raw rows [frames × FEATURE_DIM] onto each pinned key: at the key's frame the root takes
+/// the key's authored values and the key's posed joints its refined ones (`refined`; the refined
+/// key's ground-fix lift would raise the hips off their keyed height, and the output's own ground
+/// fix bends the knees instead), and the correction fades to 0 over [`PIN_EASE_FRAMES`] on either
+/// side (a raised cosine), so the motion's own detail is kept. 6D values are left for the caller
+/// to re-orthonormalise.
 pub fn pin_end_keys(rows: &mut [f32], valid: usize, pins: &[(&ModelKey, &[f32])]) {
-    for (key, target) in pins {
+    for (key, refined) in pins {
         let f = key.frame as usize;
+        let target = |d: usize| if d < ROOT_DIMS { key.pose[d] } else { refined[d] };
         let dims: Vec<usize> = (0..ROOT_DIMS).chain((0..NUM_JOINTS).filter(|&j| key.posed[j]).flat_map(joint_dims)).collect();
-        let delta: Vec<f32> = dims.iter().map(|&d| target[d] - rows[f * FEATURE_DIM + d]).collect();
+        let delta: Vec<f32> = dims.iter().map(|&d| target(d) - rows[f * FEATURE_DIM + d]).collect();
         let lo = f.saturating_sub(PIN_EASE_FRAMES);
         let hi = (f + PIN_EASE_FRAMES).min(valid.saturating_sub(1));
         for g in lo..=hi {
@@ -449,18 +452,8 @@ pub fn sample_window(
     let out = if sampler.cleanup.foot_lock { lock_feet_in_window(norm, &out, problem.valid, &sampler.cleanup)? } else { out };
     let out = constrain(out)?;
     let mut rows = raw(norm, &out)?;
-    // The shot starts and ends on its end keys, after the cleanup so they hold: the posed joints
-    // as refined, the root as authored (the refined key's ground-fix lift would raise the hips
-    // off their keyed height; the output's own ground fix bends the knees instead).
-    let targets: Vec<Vec<f32>> = pinned
-        .iter()
-        .map(|&k| {
-            let mut t = refined[k].clone();
-            t[..ROOT_DIMS].copy_from_slice(&problem.keys[k].pose[..ROOT_DIMS]);
-            t
-        })
-        .collect();
-    let pins: Vec<(&ModelKey, &[f32])> = pinned.iter().zip(&targets).map(|(&k, t)| (&problem.keys[k], t.as_slice())).collect();
+    // The shot starts and ends on its end keys; after the cleanup, so they hold.
+    let pins: Vec<(&ModelKey, &[f32])> = pinned.iter().map(|&k| (&problem.keys[k], refined[k].as_slice())).collect();
     pin_end_keys(&mut rows, problem.valid, &pins);
     rows.truncate(problem.valid * FEATURE_DIM);
     for row in rows.chunks_mut(FEATURE_DIM) {

@@ -505,10 +505,15 @@ pub fn trace_sqrt_product(ca: &Matrix, cb: &Matrix) -> f64 {
 pub fn frechet_distance(a: &[Vec<f64>], b: &[Vec<f64>]) -> f64 {
     let (ma, ca) = mean_cov(a);
     let (mb, cb) = mean_cov(b);
+    frechet_of_gaussians((&ma, &ca), (&mb, &cb))
+}
+
+/// [`frechet_distance`] between two Gaussians given by mean and covariance.
+pub fn frechet_of_gaussians((ma, ca): (&[f64], &Matrix), (mb, cb): (&[f64], &Matrix)) -> f64 {
     assert_eq!(ma.len(), mb.len(), "feature sets of different dimension");
-    let dmu: f64 = ma.iter().zip(&mb).map(|(x, y)| (x - y).powi(2)).sum();
+    let dmu: f64 = ma.iter().zip(mb).map(|(x, y)| (x - y).powi(2)).sum();
     let tr: f64 = (0..ca.len()).map(|i| ca[i][i] + cb[i][i]).sum();
-    (dmu + tr - 2.0 * trace_sqrt_product(&ca, &cb)).max(0.0)
+    (dmu + tr - 2.0 * trace_sqrt_product(ca, cb)).max(0.0)
 }
 
 /// A FID value with its bootstrap interval.

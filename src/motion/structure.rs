@@ -305,31 +305,39 @@ impl<'a> Tree<'a> {
         Ok(if a_left { (pair.a, pair.b) } else { (pair.b, pair.a) })
     }
 
+    /// The three joints of `chain` (in chain order, as indices into it) that minimise `cost`,
+    /// with its value; on a tie the deeper joints, whose world rotation holds a zero-length
+    /// link. `None` for a chain of fewer than three joints.
+    fn best_split(chain: &[usize], mut cost: impl FnMut(usize, usize, usize) -> Option<f64>) -> Option<(f64, [usize; 3])> {
+        let mut best: Option<(f64, [usize; 3])> = None;
+        for a in 0..chain.len() {
+            for b in a + 1..chain.len() {
+                for c in b + 1..chain.len() {
+                    let Some(cost) = cost(a, b, c) else { continue };
+                    if best.as_ref().is_none_or(|x| cost <= x.0 + 1e-12) {
+                        best = Some((cost, [a, b, c]));
+                    }
+                }
+            }
+        }
+        best
+    }
+
     /// Thigh, shin and foot along a leg: thigh and shin as equally long as the chain allows, the
     /// foot about a fifth of the leg.
     fn leg(&self, root: usize) -> Result<[usize; 3], String> {
         let chain = self.main_chain(root);
         let (d, tip) = self.positions(&chain);
-        let mut best: Option<(f64, [usize; 3])> = None;
-        for a in 0..chain.len() {
-            for b in a + 1..chain.len() {
-                for c in b + 1..chain.len() {
-                    let (thigh, shin, foot) = (d[b] - d[a], d[c] - d[b], tip - d[c]);
-                    if thigh <= 0.0 || shin <= 0.0 {
-                        continue;
-                    }
-                    let cost = (thigh / shin / THIGH_OVER_SHIN).ln().powi(2)
-                        + 0.15 * (foot.max(1e-3 * tip) / (0.2 * (thigh + shin))).ln().powi(2)
-                        + STRAIGHTNESS_WEIGHT * self.straightness(&chain, a, b).ln().powi(2);
-                    // On a tie (a zero-length link) the deeper joint, whose world rotation holds both.
-                    if best.as_ref().map_or(true, |x| cost <= x.0 + 1e-12) {
-                        best = Some((cost, [chain[a], chain[b], chain[c]]));
-                    }
-                }
-            }
-        }
+        let best = Self::best_split(&chain, |a, b, c| {
+            let (thigh, shin, foot) = (d[b] - d[a], d[c] - d[b], tip - d[c]);
+            (thigh > 0.0 && shin > 0.0).then(|| {
+                (thigh / shin / THIGH_OVER_SHIN).ln().powi(2)
+                    + 0.15 * (foot.max(1e-3 * tip) / (0.2 * (thigh + shin))).ln().powi(2)
+                    + STRAIGHTNESS_WEIGHT * self.straightness(&chain, a, b).ln().powi(2)
+            })
+        });
         match best {
-            Some((cost, joints)) if cost <= MAX_LIMB_COST => Ok(joints),
+            Some((cost, [a, b, c])) if cost <= MAX_LIMB_COST => Ok([chain[a], chain[b], chain[c]]),
             Some(_) => Err(format!("the leg from '{}' does not split into thigh, shin and foot of human proportions", self.name(root))),
             None => Err(format!("the leg from '{}' has fewer than three joints (thigh, shin, foot)", self.name(root))),
         }
@@ -339,29 +347,19 @@ impl<'a> Tree<'a> {
     fn arm(&self, root: usize) -> Result<(Option<usize>, [usize; 3]), String> {
         let chain = self.main_chain(root);
         let (d, tip) = self.positions(&chain);
-        let mut best: Option<(f64, usize, [usize; 3])> = None;
-        for s in 0..chain.len() {
-            for e in s + 1..chain.len() {
-                for w in e + 1..chain.len() {
-                    let (upper, fore, hand) = (d[e] - d[s], d[w] - d[e], tip - d[w]);
-                    if upper <= 0.0 || fore <= 0.0 {
-                        continue;
-                    }
-                    let arm = upper + fore;
-                    let mut cost = (upper / fore / 1.1).ln().powi(2)
-                        + 0.15 * (hand.max(1e-3 * tip) / (0.3 * arm)).ln().powi(2)
-                        + STRAIGHTNESS_WEIGHT * self.straightness(&chain, s, e).ln().powi(2);
-                    if s > 0 {
-                        cost += 0.1 * (d[s] / (0.2 * arm)).ln().powi(2);
-                    }
-                    if best.as_ref().map_or(true, |x| cost <= x.0 + 1e-12) {
-                        best = Some((cost, s, [chain[s], chain[e], chain[w]]));
-                    }
-                }
-            }
-        }
+        let best = Self::best_split(&chain, |s, e, w| {
+            let (upper, fore, hand) = (d[e] - d[s], d[w] - d[e], tip - d[w]);
+            (upper > 0.0 && fore > 0.0).then(|| {
+                let arm = upper + fore;
+                let collar = if s > 0 { 0.1 * (d[s] / (0.2 * arm)).ln().powi(2) } else { 0.0 };
+                (upper / fore / 1.1).ln().powi(2)
+                    + 0.15 * (hand.max(1e-3 * tip) / (0.3 * arm)).ln().powi(2)
+                    + STRAIGHTNESS_WEIGHT * self.straightness(&chain, s, e).ln().powi(2)
+                    + collar
+            })
+        });
         match best {
-            Some((cost, s, joints)) if cost <= MAX_LIMB_COST => Ok(((s > 0).then_some(chain[0]), joints)),
+            Some((cost, [s, e, w])) if cost <= MAX_LIMB_COST => Ok(((s > 0).then_some(chain[0]), [chain[s], chain[e], chain[w]])),
             Some(_) => {
                 Err(format!("the arm from '{}' does not split into upper arm, forearm and hand of human proportions", self.name(root)))
             }

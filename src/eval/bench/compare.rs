@@ -137,9 +137,7 @@ fn frechet(a: &Moments, b: &Moments) -> f64 {
         return f64::NAN;
     }
     let ((ma, ca), (mb, cb)) = (a.mean_cov(), b.mean_cov());
-    let dmu: f64 = ma.iter().zip(&mb).map(|(x, y)| (x - y).powi(2)).sum();
-    let tr: f64 = (0..ca.len()).map(|i| ca[i][i] + cb[i][i]).sum();
-    (dmu + tr - 2.0 * metrics::trace_sqrt_product(&ca, &cb)).max(0.0)
+    metrics::frechet_of_gaussians((&ma, &ca), (&mb, &cb))
 }
 
 /// Every clip's moment sums for one row (or the real windows), per distance.
