@@ -6,7 +6,8 @@
 //! it takes: a filter that moves real motion is removing detail, not error). A diagnostic for choosing cleanup and training changes (README,
 //! Results); Table 1 (`unblock bench`) stays the measure of record.
 //! Run: `cargo run --release --example jitter_probe -- [CLIPS, default 30] [dance/martial |
-//! locomotion | other] [MODEL_DIR]`.
+//! locomotion | other] [validation | test, default validation] [MODEL_DIR]`. It reads the
+//! validation split unless told otherwise: it is for choosing, and choices are made there.
 
 use std::path::{Path, PathBuf};
 
@@ -20,6 +21,7 @@ use unblock::motion::features::{self, MODEL_FPS};
 use unblock::motion::kinematics::{mat_mul, norm, rotation_angle_deg, sub, transpose};
 use unblock::motion::metrics::{jitter, joint_jerk, local_joint_speeds};
 use unblock::motion::skeleton::{CANONICAL, NUM_JOINTS};
+use unblock::train::Split;
 
 /// Distance bins to the nearest authored key: 0, 1, 2, 3, 4 and 5+ frames.
 const DISTANCE_BINS: usize = 6;
@@ -34,6 +36,8 @@ struct Tally {
     by_joint: [f64; NUM_JOINTS],
     /// Summed per-clip mean speed of each non-hip joint in the hip's frame (m/s).
     speed_by_joint: [f64; NUM_JOINTS],
+    /// Summed |jerk| of the hips' x, y (up) and z: the root's path, which every joint carries.
+    hip_axis: [f64; 3],
     frames: f64,
     clips: f64,
 }
@@ -56,6 +60,7 @@ impl Tally {
             for (j, l) in lengths.iter().enumerate() {
                 self.by_joint[j] += l;
             }
+            (0..3).for_each(|a| self.hip_axis[a] += joints[0][a].abs());
         }
         // Power of each joint axis's jerk series by band (a plain DFT over the window).
         let n = jerk.len();
@@ -79,19 +84,21 @@ impl Tally {
 }
 
 fn main() -> anyhow::Result<()> {
-    let (mut clips, mut group, mut model) = (30usize, None, None);
+    let (mut clips, mut group, mut split, mut model) = (30usize, None, Split::Validation, None);
     for arg in std::env::args().skip(1) {
         if let Ok(n) = arg.parse() {
             clips = n;
         } else if let Some(g) = ClipGroup::ALL.into_iter().find(|g| g.name() == arg) {
             group = Some(g);
+        } else if arg == "validation" || arg == "test" {
+            split = if arg == "test" { Split::Test } else { Split::Validation };
         } else {
             model = Some(PathBuf::from(arg));
         }
     }
     let prior = Prior::load_or_default(model.as_deref())?;
     // A group's clips: its share of a larger pick, so every group can fill `clips`.
-    let pool = real_clips(None, unblock::train::Split::Test, Path::new(".cache"), if group.is_some() { 10 * clips } else { clips }, 0)?;
+    let pool = real_clips(None, split, Path::new(".cache"), if group.is_some() { 10 * clips } else { clips }, 0)?;
     let windows: Vec<Vec<f32>> =
         pool.clips.iter().filter(|c| group.is_none_or(|g| c.group() == g)).take(clips).map(|c| c.window.clone()).collect();
     let cases = make_cases(&windows, 0);
@@ -100,6 +107,7 @@ fn main() -> anyhow::Result<()> {
         ("real", None),
         ("default", Some(full)),
         ("no lock", Some(SamplerConfig { cleanup: Cleanup { foot_lock: false, ..full.cleanup }, ..full })),
+        ("no pins", Some(SamplerConfig { retime_ends: true, ..full })),
         ("sampled", Some(SamplerConfig { cleanup: Cleanup::OFF, ..full })),
     ];
     let mut tallies = Vec::new();
@@ -144,6 +152,12 @@ fn main() -> anyhow::Result<()> {
     for j in 0..NUM_JOINTS {
         let v: Vec<String> = tallies.iter().map(|t| format!("{:>5.0}", t.by_joint[j] / t.frames)).collect();
         println!("{:>9}: {}   {:.2}", CANONICAL[j].name, v.join(" "), tallies[1].by_joint[j] / tallies[0].by_joint[j]);
+    }
+
+    println!("\nthe hips' jerk by axis (x, y up, z), and default ÷ real:");
+    for ((name, _), t) in rows.iter().zip(&tallies) {
+        let v: Vec<String> = t.hip_axis.iter().map(|a| format!("{:>5.0}", a / t.frames)).collect();
+        println!("{name:>8}: {}", v.join(" "));
     }
 
     println!("\njoint speed in the hip's frame, m/s ({}), and default ÷ real:", rows.iter().map(|r| r.0).collect::<Vec<_>>().join(", "));

@@ -56,7 +56,7 @@ fn fixture() -> &'static Fixture {
         model.meta.schedule = ScheduleConfig { timesteps: 100, ..ScheduleConfig::default() };
         let schedule = Schedule::from_config(&model.meta.schedule);
         let normalizer = Normalizer { mean: vec![0.0; FEATURE_DIM], std: vec![common::TINY_MODEL_STD; FEATURE_DIM] };
-        let prior = Prior { model, schedule, normalizer, source: "tiny-fresh".into() };
+        let prior = Prior { model, unconditioned: None, schedule, normalizer, source: "tiny-fresh".into() };
         let mut o = EncoderTrainOptions::new(3, 1);
         o.config = EncoderConfig::tiny(FEATURE_DIM, WINDOW);
         o.batch_size = 4;
@@ -505,7 +505,9 @@ fn clips_are_grouped_by_their_source() {
         ("bandai-namco/dataset-1/dataset-1_dash_giant_001.bvh", Locomotion),
         ("bandai-namco/dataset-2/dataset-2_run_active_010.bvh", Locomotion),
         ("bandai-namco/dataset-2/dataset-2_walk-turn-right_normal_030.bvh", Locomotion),
-        ("bandai-namco/dataset-1/dataset-1_punch_normal_002.bvh", Other),
+        ("bandai-namco/dataset-1/dataset-1_punch_normal_002.bvh", DanceMartial),
+        ("bandai-namco/dataset-1/dataset-1_dance-short_normal_001.bvh", DanceMartial),
+        ("bandai-namco/dataset-1/dataset-1_call_normal_001.bvh", Other),
         ("bandai-namco/dataset-1/dataset-1_bow_active_001.bvh", Other),
         ("cmu-mb/16/16_27.bvh", Locomotion),
         ("cmu-extra/3dsmax/131_02.bvh", Locomotion),

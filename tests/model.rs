@@ -364,3 +364,49 @@ fn posed_dim_is_left_out_of_old_configs_and_a_prior_refuses_an_odd_count() -> an
     assert!(format!("{err:#}").contains("5 posed channels"), "{err:#}");
     Ok(())
 }
+
+#[test]
+fn a_separate_u_in_the_model_folder_takes_every_unconditioned_forward() -> anyhow::Result<()> {
+    use unblock::model::prior::UNCONDITIONED_DIR;
+    use unblock::model::Prior;
+    use unblock::motion::features::FEATURE_DIM;
+    let save = |dir: &Path, seed: u64, std: f32| -> anyhow::Result<Denoiser> {
+        let (mut m, _) = Denoiser::fresh(&ModelConfig::tiny(FEATURE_DIM, 60), seed)?;
+        m.meta.norm_mean = vec![0.0; FEATURE_DIM];
+        m.meta.norm_std = vec![std; FEATURE_DIM];
+        m.save(dir)?;
+        Ok(m)
+    };
+    let dir = tempfile::tempdir()?;
+    let r = save(dir.path(), 0, 1.0)?;
+    let joint = Prior::load(dir.path())?;
+    assert!(joint.unconditioned.is_none());
+    let u = save(&dir.path().join(UNCONDITIONED_DIR), 1, 1.0)?;
+    let split = Prior::load(dir.path())?;
+    assert!(split.unconditioned.is_some() && split.source.contains("U:"), "{}", split.source);
+    assert_ne!(joint.fingerprint(), split.fingerprint());
+
+    let mut rng = ChaCha8Rng::seed_from_u64(3);
+    let x_t = randn_tensor(&mut rng, &[1, 60, FEATURE_DIM])?;
+    let cond = randn_tensor(&mut rng, &[1, 60, FEATURE_DIM])?;
+    let t = 400;
+    let tt = Tensor::new(&[t as f32], &Device::Cpu)?;
+    let (one, zero) = (Tensor::new(&[1f32], &Device::Cpu)?, Tensor::new(&[0f32], &Device::Cpu)?);
+    let r_alone = r.forward(&x_t, &tt, Some(&cond), &one)?;
+    let u_alone = u.forward(&x_t, &tt, None, &zero)?;
+    let r_null = r.forward(&x_t, &tt, None, &zero)?;
+    // Two networks: R's forward is the folder's, U's the subfolder's.
+    let (sr, su) = split.forward_r_and_u(&x_t, &cond, t)?;
+    assert!(max_abs_diff(&sr, &r_alone)? < 1e-5 && max_abs_diff(&su, &u_alone)? < 1e-5);
+    assert!(max_abs_diff(&split.forward_unconditioned(&x_t, t)?, &u_alone)? < 1e-5);
+    // One network: U is R's null condition, in one batch with R.
+    let (jr, ju) = joint.forward_r_and_u(&x_t, &cond, t)?;
+    assert!(max_abs_diff(&jr, &r_alone)? < 1e-4 && max_abs_diff(&ju, &r_null)? < 1e-4);
+    assert!(max_abs_diff(&ju, &su)? > 1e-3, "the two U's agree: the test cannot tell them apart");
+
+    // A U trained on other normalisation statistics reads other features: refused.
+    save(&dir.path().join(UNCONDITIONED_DIR), 1, 0.5)?;
+    let err = Prior::load(dir.path()).err().expect("mismatched U refused");
+    assert!(format!("{err:#}").contains("normalisation"), "{err:#}");
+    Ok(())
+}

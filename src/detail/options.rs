@@ -50,7 +50,7 @@ pub struct DetailRequest {
 /// [`DetailRequest`], whose JSON the watcher hashes.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize, clap::Args)]
 pub struct CleanupRequest {
-    /// Low-pass cut-off of the root's horizontal path in Hz (0: as sampled; default 2).
+    /// Low-pass cut-off of the root's horizontal path in Hz (0: as sampled; default 1).
     #[arg(long)]
     #[serde(default)]
     pub root_path_hz: Option<f64>,
@@ -78,7 +78,7 @@ pub struct CleanupRequest {
     #[serde(default)]
     pub key_soften_hz: Option<f64>,
     /// Factor on the motion the model adds between the keys: 1 leaves it as the model made it,
-    /// more is livelier, less is closer to the keys' interpolation (default 0.7; `detail`
+    /// more is livelier, less is closer to the keys' interpolation (default 1; `detail`
     /// takes the sidecar's `[sampler] detail_gain` first; at most 3).
     #[arg(long)]
     #[serde(default)]

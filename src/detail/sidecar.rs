@@ -31,8 +31,8 @@
 //! guidance_weight = 1.0     # guidance strength for method = "guidance"; default 1.0
 //! softmask_width = 0.5      # soft-mask width in seconds for method = "softmask",
 //!                           #   >= 0; default 0.5
-//! detail_gain = 0.7         # factor on the motion the model adds between the keys,
-//!                           #   0 to 3 (1: as the model made it); default 0.7
+//! detail_gain = 1.0         # factor on the motion the model adds between the keys,
+//!                           #   0 to 3 (1: as the model made it); default 1
 //!
 //! [[key]]                   # optional, repeatable: overrides for one key frame
 //! frame = 12                # required: the key frame; must be one of `keys` when

@@ -74,7 +74,7 @@ impl Cleanup {
         detail_gain: 1.0,
     };
 
-    /// e.g. "root path 2 Hz, rotations 4 Hz, trunk 4 Hz, keys softened 4 Hz, detail gain 0.7,
+    /// e.g. "root path 1 Hz, rotations 4 Hz, trunk 4 Hz, keys softened 4 Hz, detail gain 1,
     /// foot lock on, legs 4 Hz".
     pub fn describe(&self) -> String {
         let stage = |name: &str, hz: Option<f64>, off: &str| hz.map_or(format!("{name} {off}"), |hz| format!("{name} {hz} Hz"));
@@ -101,7 +101,16 @@ impl Cleanup {
 /// while the same 2 Hz filter moves the real clips' root paths by 0.6 cm rms (2.4 cm at most);
 /// against 4 Hz it lowered Jitter 364 → 244 and FootSkate 0.28 → 0.21 with joint speed and
 /// PS-FD unchanged (README, Results).
-pub const ROOT_PATH_HZ: f64 = 2.0;
+///
+/// Chosen again on the validation split (issue 26, `bench/val/sweep3.sh`) for the 20,000-step
+/// model with the end keys pinned on every step: the hips' x and z still jerked at 5 × and 2 ×
+/// real's after 2 Hz (`examples/jitter_probe.rs`; the second-order filter passes a sixth of the
+/// sampler's error at 3 Hz). 2 / 1.5 / 1 Hz gave Jitter 1.64 / 1.27 / 1.03 × real, PS-FD 0.848 /
+/// 0.761 / 0.656 and FID 21.2 / 20.8 / 20.4, joint speed 1.14 / 1.11 / 1.06 × real: 1 Hz. On 30
+/// validation locomotion clips it moves the real root paths by 1.25 cm rms (2.3 cm at most; 2 Hz:
+/// 0.61), and the output hips' x, z jerk goes to 12 and 12 m/s³ against real's 12 and 29: the
+/// step's forward surge is smoothed away with the error (the probe's tables).
+pub const ROOT_PATH_HZ: f64 = 1.0;
 
 /// Default cut-off of the joint rotations' low-pass. What jitter the root path leaves is in the
 /// rotations, most in hands and feet (2-3× real's jerk). On 20 held-out clips (root path 2 Hz):

@@ -56,7 +56,12 @@ pub const KEY_SOFTEN_HZ: f64 = 4.0;
 /// performer-and-session split, which moves at 1.36 × real joint speed at 1.5: 1 gave 1.23 and
 /// 0.7 (with rotations at 4 Hz) 1.15, with PS-FD 0.985 → 0.824 → 0.811 and FID 28.1–28.4
 /// throughout; so 0.7, which damps R's slow residual rather than amplifying it.
-pub const DETAIL_GAIN: f32 = 0.7;
+///
+/// Chosen a third time (`bench/val/sweep3.sh`) for the 20,000-step model, with the root's path at
+/// 1 Hz and the end keys pinned on every step: 0.7 and 1 gave joint speed 0.85 / 0.91 × real in
+/// dance/martial, 1.04 / 1.10 in locomotion and 1.45 / 1.53 in "other", with PS-FD 0.618 / 0.619
+/// and FID 19.3 / 19.1; so 1 (the motion as R made it), which puts two classes in 0.9–1.1.
+pub const DETAIL_GAIN: f32 = 1.0;
 
 /// The largest detail gain a request or a sidecar may ask for. This is a bound, not a measured
 /// optimum: the bench measured gains up to 2 (README, Results). 3 leaves room to experiment and

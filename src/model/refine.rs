@@ -8,7 +8,8 @@
 //! or, in the paper's literal running form, with the current X_fk in place of K_k. Optionally lift
 //! the refined key out of the ground, re-orthonormalise its 6D rotations, rebuild X by linear
 //! interpolation of the refined keys, and continue denoising R with the new X.
-//! R and U are one network (U = the learned null condition); when both run they share one batch.
+//! R and U are one network (U = the learned null condition; when both run they share one batch),
+//! or two when the model folder holds a separate U ([`Prior::forward_r_and_u`]).
 //!
 //! Shot ends: only inner keys are retimed. The shot's first and last keys search U's prediction
 //! at their own frame only, and the sampled window is eased onto them there ([`pin_end_keys`]),
@@ -23,9 +24,9 @@ use crate::model::cleanup::Cleanup;
 use crate::model::diffusion;
 use crate::model::key_shaping::{amplify_detail, gain_fade, key_nearness, soften_keys};
 pub use crate::model::window::{carry_weight, joint_dims, posed_channels, tolerance_row, MethodParams, ModelKey, WindowProblem};
-use crate::model::{Cancelled, Denoiser, Prior};
+use crate::model::{Cancelled, Prior};
 use crate::motion::features::{self, Normalizer, FEATURE_DIM, MODEL_FPS, ROOT_DIMS};
-use crate::motion::kinematics::{mat_to_6d, sixd_to_mat};
+use crate::motion::kinematics::{axis_rotation, mat_mul, mat_to_6d, sixd_to_mat, Mat3};
 use crate::motion::skeleton::{leg_joint_indices, NUM_JOINTS};
 use crate::motion::{contact, filter};
 
@@ -96,8 +97,8 @@ impl SamplerSummary {
         }
     }
 
-    /// One line, e.g. "ddim 50 steps, refine every 5, ground fix on, root path 2 Hz, rotations
-    /// 6 Hz, trunk 4 Hz, keys softened 4 Hz, detail gain 1.5, foot lock on, legs 4 Hz".
+    /// One line, e.g. "ddim 50 steps, refine every 5, ground fix on, root path 1 Hz, rotations
+    /// 4 Hz, trunk 4 Hz, keys softened 4 Hz, detail gain 1, foot lock on, legs 4 Hz".
     pub fn describe(&self) -> String {
         let ground_fix = if self.ground_fix { "on" } else { "off" };
         let ends = if self.retime_ends { ", shot ends retimed" } else { "" };
@@ -298,25 +299,32 @@ pub fn end_keys(problem: &WindowProblem) -> Vec<usize> {
     ends
 }
 
-/// Frames over which a pinned end key's correction fades out: 0.5 s at the model rate.
-pub const PIN_EASE_FRAMES: usize = 10;
+/// Frames over which a pinned end key's correction fades out: 1 s at the model rate, or less
+/// where the shot's other end key is nearer (its frame keeps its own pin). On the validation
+/// split (issue 26, `bench/val/sweep3.sh`), with the pins on every step's x̂₀ and the root's path
+/// at 1 Hz, 20 frames against 10 took Jitter 1.03 → 0.95 × real, FootSkate 0.72 → 0.57 × and
+/// PS-FD 0.656 → 0.618.
+pub const PIN_EASE_FRAMES: usize = 20;
 
 /// Eases raw rows [frames × FEATURE_DIM] onto each pinned key: at the key's frame the root takes
 /// the key's authored values and the key's posed joints its refined ones (`refined`; the refined
 /// key's ground-fix lift would raise the hips off their keyed height, and the output's own ground
 /// fix bends the knees instead), and the correction fades to 0 over [`PIN_EASE_FRAMES`] on either
-/// side (a raised cosine), so the motion's own detail is kept. 6D values are left for the caller
+/// side (a raised cosine), so the motion's own detail is kept. The sampler pins every step's x̂₀
+/// as well as the finished window, so the motion is built up to the ends, not pulled onto them. 6D values are left for the caller
 /// to re-orthonormalise.
 pub fn pin_end_keys(rows: &mut [f32], valid: usize, pins: &[(&ModelKey, &[f32])]) {
     for (key, refined) in pins {
         let f = key.frame as usize;
+        let nearest_other = pins.iter().map(|(other, _)| other.frame.abs_diff(key.frame) as usize).filter(|&d| d > 0).min();
+        let ease = nearest_other.map_or(PIN_EASE_FRAMES, |d| d.min(PIN_EASE_FRAMES));
         let target = |d: usize| if d < ROOT_DIMS { key.pose[d] } else { refined[d] };
         let dims: Vec<usize> = (0..ROOT_DIMS).chain((0..NUM_JOINTS).filter(|&j| key.posed[j]).flat_map(joint_dims)).collect();
         let delta: Vec<f32> = dims.iter().map(|&d| target(d) - rows[f * FEATURE_DIM + d]).collect();
-        let lo = f.saturating_sub(PIN_EASE_FRAMES);
-        let hi = (f + PIN_EASE_FRAMES).min(valid.saturating_sub(1));
+        let lo = f.saturating_sub(ease);
+        let hi = (f + ease).min(valid.saturating_sub(1));
         for g in lo..=hi {
-            let x = (g as f32 - f as f32).abs() / PIN_EASE_FRAMES as f32;
+            let x = (g as f32 - f as f32).abs() / ease as f32;
             let w = 0.5 * (1.0 + (std::f32::consts::PI * x).cos());
             for (&d, dv) in dims.iter().zip(&delta) {
                 rows[g * FEATURE_DIM + d] += w * dv;
@@ -325,8 +333,58 @@ pub fn pin_end_keys(rows: &mut [f32], valid: usize, pins: &[(&ModelKey, &[f32])]
     }
 }
 
-/// Constraint refinement of every key from U's prediction (raw rows). Keys in `pinned` take U's
-/// proposal at their own frame (no search).
+/// Heading (radians about the vertical) of a world rotation: where its local forward axis (+z)
+/// points on the floor, or its local +x turned back a quarter when the forward axis is near
+/// vertical (a body lying or bent double).
+fn heading(m: &Mat3) -> f64 {
+    let (fx, fz) = (m[0][2], m[2][2]);
+    if fx.hypot(fz) > 0.2 {
+        fx.atan2(fz)
+    } else {
+        m[0][0].atan2(m[2][0]) - std::f64::consts::FRAC_PI_2
+    }
+}
+
+/// U's predicted frame `row` put in the place of the key `base` (raw rows). U is unconditioned
+/// and trained on windows turned to every heading, so where its root stands on the floor and
+/// which way its hips face are arbitrary: blended in, they would move and turn the key by a
+/// share of a random offset. They take the key's own; U gives the height, the hips' tilt and
+/// every joint below them.
+pub fn proposal_in_place_of(base: &[f32], row: &[f32]) -> Vec<f32> {
+    let mut out = row.to_vec();
+    out[0] = base[0];
+    out[2] = base[2];
+    let hips = features::rot_offset(0);
+    let six = |r: &[f32]| -> Vec<f64> { r[hips..hips + 6].iter().map(|&v| v as f64).collect() };
+    let (key_rot, u_rot) = (sixd_to_mat(&six(base)), sixd_to_mat(&six(row)));
+    let turn = axis_rotation(1, (heading(&key_rot) - heading(&u_rot)).to_degrees());
+    for (d, v) in mat_to_6d(&mat_mul(&turn, &u_rot)).iter().enumerate() {
+        out[hips + d] = *v as f32;
+    }
+    out
+}
+
+/// [`pin_end_keys`] on a normalised window [1 × frames × FEATURE_DIM]: the keys `pinned` of
+/// `problem`, at their `refined` rows.
+fn pin_end_keys_normalized(
+    norm: &Normalizer,
+    x: &Tensor,
+    problem: &WindowProblem,
+    refined: &[Vec<f32>],
+    pinned: &[usize],
+) -> Result<Tensor> {
+    if pinned.is_empty() {
+        return Ok(x.clone());
+    }
+    let mut rows = raw(norm, x)?;
+    let pins: Vec<(&ModelKey, &[f32])> = pinned.iter().map(|&k| (&problem.keys[k], refined[k].as_slice())).collect();
+    pin_end_keys(&mut rows, problem.valid, &pins);
+    to_tensor(&normalized(norm, &rows), 1, x.dim(1)?)
+}
+
+/// Constraint refinement of every key from U's prediction (raw rows), each of U's frames put in
+/// the key's place first ([`proposal_in_place_of`]). Keys in `pinned` take U's proposal at their
+/// own frame (no search).
 fn refine_keys(
     problem: &WindowProblem,
     current: &mut [Vec<f32>],
@@ -340,10 +398,11 @@ fn refine_keys(
             continue;
         }
         let search = if pinned.contains(&k) { 0 } else { sampler.search_frames };
-        let star = best_match(key, u_pred, problem.valid, search);
-        let proposal = &u_pred[star * FEATURE_DIM..(star + 1) * FEATURE_DIM];
-        let c = tolerance_row(key);
         let base: Vec<f32> = if running { current[k].clone() } else { key.pose.clone() };
+        let in_place: Vec<f32> = u_pred.chunks(FEATURE_DIM).flat_map(|row| proposal_in_place_of(&base, row)).collect();
+        let star = best_match(key, &in_place, problem.valid, search);
+        let proposal = &in_place[star * FEATURE_DIM..(star + 1) * FEATURE_DIM];
+        let c = tolerance_row(key);
         let mut refined: Vec<f32> = (0..FEATURE_DIM).map(|d| c[d] * base[d] + (1.0 - c[d]) * proposal[d]).collect();
         orthonormalize_row(&mut refined);
         if sampler.ground_fix {
@@ -399,7 +458,6 @@ pub fn sample_window(
     let masks = baselines::KeyMasks::new(problem, frames, norm, method);
     let one = Tensor::new(&[1f32], &Device::Cpu)?;
     let zero = Tensor::new(&[0f32], &Device::Cpu)?;
-    let both_keep = Tensor::new(&[1f32, 0.0], &Device::Cpu)?;
     // Exact constraints on x̂₀: CondMDI's key imputation, and a long shot's carried frames.
     let constrain = |x0: Tensor| -> Result<Tensor> {
         let x0 = if matches!(method, MethodParams::Inbetween) { masks.impose_keys(&x0)? } else { x0 };
@@ -414,7 +472,7 @@ pub fn sample_window(
         let x0 = match method {
             MethodParams::Refine { running } => {
                 if step % sampler.refine_every == 0 {
-                    let (r, u) = forward_r_and_u(model, x_t, &r_cond, t, &both_keep)?;
+                    let (r, u) = prior.forward_r_and_u(x_t, &r_cond, t)?;
                     let u_raw = raw(norm, &u)?;
                     refine_keys(problem, &mut refined, &u_raw, running, sampler, &pinned);
                     let x = build_condition(&keyed(&refined), &problem.carried, frames);
@@ -427,13 +485,15 @@ pub fn sample_window(
             }
             MethodParams::NoTolerance | MethodParams::Inbetween => model.forward(x_t, &tt, Some(&r_cond), &one)?,
             MethodParams::Blend | MethodParams::SoftMask { .. } => {
-                let (r, u) = forward_r_and_u(model, x_t, &r_cond, t, &both_keep)?;
+                let (r, u) = prior.forward_r_and_u(x_t, &r_cond, t)?;
                 masks.blend(&r, &u)?
             }
-            MethodParams::Guidance { w } => masks.guided_x0(model, x_t, t, w, &zero)?,
-            MethodParams::Prior => model.forward(x_t, &tt, None, &zero)?,
+            MethodParams::Guidance { w } => masks.guided_x0(prior.unconditioned_network(), x_t, t, w, &zero)?,
+            MethodParams::Prior => prior.forward_unconditioned(x_t, t)?,
         };
-        constrain(x0)
+        // The shot starts and ends on its end keys: imposed on every step's x̂₀, so the denoiser
+        // builds its motion up to them rather than a pin pulling the finished motion there.
+        constrain(pin_end_keys_normalized(norm, &x0, problem, &refined, &pinned)?)
     };
 
     let x_start = diffusion::randn_tensor(rng, &[1, frames, FEATURE_DIM])?;
@@ -444,17 +504,18 @@ pub fn sample_window(
         }
         SamplerKind::Ddpm => diffusion::ddpm_sample(sched, x_start, sched.timesteps() - 1, rng, &mut denoise)?,
     };
+    // The sampler's last output is not quite its last x̂₀: pinned once more before the cleanup,
+    // so the cleanup's low-passes smooth what is left of the correction.
+    let out = pin_end_keys_normalized(norm, &out, problem, &refined, &pinned)?;
     // Smoothed before the exact constraints, so imposed keys and carried frames stay exact.
     // U alone is not asked for X, so it has no residual over X. Every other method gets the
     // gain, so Table 1 compares them under one cleanup. Away from the keys blend's, soft-mask's
     // and guidance's x̂₀ is mostly U's, so there it scales U's departure from X.
     let out = low_pass_and_shape(&out, (!matches!(method, MethodParams::Prior)).then_some(&x_cond), problem, &sampler.cleanup)?;
     let out = if sampler.cleanup.foot_lock { lock_feet_in_window(norm, &out, problem.valid, &sampler.cleanup)? } else { out };
-    let out = constrain(out)?;
+    // Pinned again after the cleanup, which takes up only what the cleanup moved.
+    let out = pin_end_keys_normalized(norm, &constrain(out)?, problem, &refined, &pinned)?;
     let mut rows = raw(norm, &out)?;
-    // The shot starts and ends on its end keys; after the cleanup, so they hold.
-    let pins: Vec<(&ModelKey, &[f32])> = pinned.iter().map(|&k| (&problem.keys[k], refined[k].as_slice())).collect();
-    pin_end_keys(&mut rows, problem.valid, &pins);
     rows.truncate(problem.valid * FEATURE_DIM);
     for row in rows.chunks_mut(FEATURE_DIM) {
         orthonormalize_row(row);
@@ -521,16 +582,6 @@ pub fn lock_feet_and_smooth_legs(rows: &mut [f32], cleanup: &Cleanup) {
         let legs: Vec<usize> = leg_joint_indices().into_iter().flat_map(joint_dims).collect();
         filter::low_pass(rows, FEATURE_DIM, &legs, hz, MODEL_FPS);
     }
-}
-
-/// R (with its condition, [`Denoiser::condition`]) and U (null condition) on the same noisy
-/// motion, as one batch of two.
-fn forward_r_and_u(model: &Denoiser, x_t: &Tensor, r_cond: &Tensor, t: usize, keep: &Tensor) -> Result<(Tensor, Tensor)> {
-    let x2 = Tensor::cat(&[x_t, x_t], 0)?;
-    let c2 = Tensor::cat(&[r_cond, r_cond], 0)?;
-    let t2 = Tensor::new(&[t as f32, t as f32], &Device::Cpu)?;
-    let out = model.forward(&x2, &t2, Some(&c2), keep)?;
-    Ok((out.narrow(0, 0, 1)?, out.narrow(0, 1, 1)?))
 }
 
 /// Root planar dims are relative to the window origin; used by callers shifting windows.

@@ -23,7 +23,8 @@ pub const CLIP_STRIDE: usize = 30;
 /// What a clip shows, from its source file: the test sets the benchmark reports apart.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
 pub enum ClipGroup {
-    /// `cmu-daz-acrnn` salsa, indian and martial takes.
+    /// `cmu-daz-acrnn` salsa, indian and martial takes, and Bandai Namco's kick, punch, slash
+    /// and dance-short takes.
     #[serde(rename = "dance/martial")]
     DanceMartial,
     /// Bandai Namco walk / run / dash / turn takes, `cmu-mb`, and the `cmu-extra` walks.
@@ -37,6 +38,9 @@ pub enum ClipGroup {
 
 /// `cmu-daz-acrnn` folders of dance and martial arts.
 const DANCE_MARTIAL_FOLDERS: [&str; 3] = ["cmu-daz-acrnn/salsa/", "cmu-daz-acrnn/indian/", "cmu-daz-acrnn/martial/"];
+/// Bandai Namco contents that are dance or martial arts (`bandai-namco/README.txt`: one kick,
+/// two punches, two slashes and one short dance, all in the "normal" style, so all in training).
+const BANDAI_DANCE_MARTIAL: [&str; 4] = ["kick", "punch", "slash", "dance"];
 /// The `cmu-extra` takes that are walks (`cmu-extra/README.txt`: 131_01 and 131_02 start-walk-stop,
 /// mb/02_01 walk; 131_03 hops and mb/05_06 is modern dance).
 const CMU_EXTRA_WALKS: [&str; 3] = ["cmu-extra/3dsmax/131_01.bvh", "cmu-extra/3dsmax/131_02.bvh", "cmu-extra/mb/02_01.bvh"];
@@ -54,7 +58,8 @@ impl ClipGroup {
 
     /// The group of a take, from its path relative to the mocap folder (`/`-separated).
     /// Bandai Namco names are `dataset-N_CONTENT_STYLE_NNN.bvh`; a content starting with walk,
-    /// run or dash, or naming a turn, is locomotion.
+    /// run or dash, or naming a turn, is locomotion; one starting with kick, punch, slash or
+    /// dance is dance/martial.
     pub fn of(source: &str) -> ClipGroup {
         let s = source.replace('\\', "/");
         if DANCE_MARTIAL_FOLDERS.iter().any(|f| s.starts_with(f)) {
@@ -68,6 +73,9 @@ impl ClipGroup {
             let content = file.split('_').nth(1).unwrap_or("");
             if ["walk", "run", "dash"].iter().any(|c| content.starts_with(c)) || content.contains("turn") {
                 return ClipGroup::Locomotion;
+            }
+            if BANDAI_DANCE_MARTIAL.iter().any(|c| content.starts_with(c)) {
+                return ClipGroup::DanceMartial;
             }
         }
         ClipGroup::Other

@@ -120,8 +120,10 @@ pub fn denoiser_probe(
         let b = t.len();
         let tt = Tensor::from_vec(t.iter().map(|&t| t as f32).collect::<Vec<f32>>(), b, &Device::Cpu)?;
         let keep = Tensor::from_vec(vec![if cond.is_some() { 1f32 } else { 0.0 }; b], b, &Device::Cpu)?;
-        let cond = cond.map(|x| prior.model.condition(x, None)).transpose()?;
-        Ok(prior.model.forward(x_t, &tt, cond.as_ref(), &keep)?)
+        match cond {
+            Some(x) => Ok(prior.model.forward(x_t, &tt, Some(&prior.model.condition(x, None)?), &keep)?),
+            None => Ok(prior.unconditioned_network().forward(x_t, &tt, None, &keep)?),
+        }
     };
     denoiser_probe_with(prior, windows, &conds, opts, seed, progress, &mut forward)
 }
