@@ -66,7 +66,7 @@ impl Prior {
         if u.meta.norm_mean != self.model.meta.norm_mean || u.meta.norm_std != self.model.meta.norm_std {
             bail!("{}: U was trained with other normalisation statistics than R", from.display());
         }
-        if Schedule::from_config(&u.meta.schedule).timesteps() != self.schedule.timesteps() {
+        if u.meta.schedule != self.model.meta.schedule {
             bail!("{}: U's noise schedule differs from R's", from.display());
         }
         self.source = format!("{} (U: {})", self.source, from.display());

@@ -173,13 +173,16 @@ pub fn key_distance(key: &ModelKey, row: &[f32]) -> f32 {
     (0..NUM_JOINTS).filter(|&j| key.posed[j]).flat_map(joint_dims).map(|d| (key.pose[d] - row[d]).powi(2)).sum()
 }
 
+/// The frames within ±`search` of the key's authored frame, inside the `valid` ones.
+fn search_range(key: &ModelKey, valid: usize, search: i64) -> std::ops::RangeInclusive<i64> {
+    (key.frame - search).max(0)..=(key.frame + search).min(valid as i64 - 1)
+}
+
 /// The frame of `rows` within ±`SEARCH_FRAMES` of the key's authored frame that best matches it.
 pub fn best_match(key: &ModelKey, rows: &[f32], valid: usize, search: i64) -> usize {
-    let lo = (key.frame - search).max(0);
-    let hi = (key.frame + search).min(valid as i64 - 1);
     let mut best = key.frame.clamp(0, valid as i64 - 1) as usize;
     let mut best_d = f32::MAX;
-    for f in lo..=hi {
+    for f in search_range(key, valid, search) {
         // A tiny pull towards the authored frame settles near-ties (a held pose matches many frames).
         let d =
             key_distance(key, &rows[f as usize * FEATURE_DIM..(f as usize + 1) * FEATURE_DIM]) + TIE_BREAK * (f - key.frame).abs() as f32;
@@ -311,8 +314,8 @@ pub const PIN_EASE_FRAMES: usize = 20;
 /// key's ground-fix lift would raise the hips off their keyed height, and the output's own ground
 /// fix bends the knees instead), and the correction fades to 0 over [`PIN_EASE_FRAMES`] on either
 /// side (a raised cosine), so the motion's own detail is kept. The sampler pins every step's x̂₀
-/// as well as the finished window, so the motion is built up to the ends, not pulled onto them. 6D values are left for the caller
-/// to re-orthonormalise.
+/// as well as the finished window, so the motion is built up to the ends, not pulled onto them.
+/// 6D values are left for the caller to re-orthonormalise.
 pub fn pin_end_keys(rows: &mut [f32], valid: usize, pins: &[(&ModelKey, &[f32])]) {
     for (key, refined) in pins {
         let f = key.frame as usize;
@@ -399,7 +402,12 @@ fn refine_keys(
         }
         let search = if pinned.contains(&k) { 0 } else { sampler.search_frames };
         let base: Vec<f32> = if running { current[k].clone() } else { key.pose.clone() };
-        let in_place: Vec<f32> = u_pred.chunks(FEATURE_DIM).flat_map(|row| proposal_in_place_of(&base, row)).collect();
+        // Only the frames the search reaches are put in the key's place.
+        let mut in_place = u_pred.to_vec();
+        for f in search_range(key, problem.valid, search).map(|f| f as usize) {
+            let row = f * FEATURE_DIM..(f + 1) * FEATURE_DIM;
+            in_place[row.clone()].copy_from_slice(&proposal_in_place_of(&base, &u_pred[row]));
+        }
         let star = best_match(key, &in_place, problem.valid, search);
         let proposal = &in_place[star * FEATURE_DIM..(star + 1) * FEATURE_DIM];
         let c = tolerance_row(key);
@@ -504,8 +512,10 @@ pub fn sample_window(
         }
         SamplerKind::Ddpm => diffusion::ddpm_sample(sched, x_start, sched.timesteps() - 1, rng, &mut denoise)?,
     };
-    // The sampler's last output is not quite its last x̂₀: pinned once more before the cleanup,
-    // so the cleanup's low-passes smooth what is left of the correction.
+    // Both samplers' last output is their last x̂₀, already pinned, so this pin changes the rows
+    // only by the normalisation's round trip (float rounding, which the foot lock's thresholds
+    // can tip: validation Jitter 0.99 × real with it, 1.00 without). It stays so that the
+    // reported tables (bench/table1.md, bench/val/defaults.md) are this binary's to the bit.
     let out = pin_end_keys_normalized(norm, &out, problem, &refined, &pinned)?;
     // Smoothed before the exact constraints, so imposed keys and carried frames stay exact.
     // U alone is not asked for X, so it has no residual over X. Every other method gets the
